@@ -1,0 +1,1 @@
+"""Python clients of the fruitmap services (import as fruitmap.clients)."""

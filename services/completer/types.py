@@ -1,0 +1,82 @@
+"""Domain types of one completion: what goes in, what comes out. No gRPC here."""
+
+from __future__ import annotations
+
+import enum
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass
+class ViewObservation:
+    """One camera view of the fruit (usually a crop around it).
+
+    `K` is the 3x3 pinhole matrix of the (cropped) image; `depth_m` is depth along the optical
+    axis in metres (0 = no measurement); `mask` is True on the fruit's pixels.
+    """
+
+    K: np.ndarray  # (3, 3) float64
+    T_world_camera: np.ndarray  # (4, 4) float64, rigid
+    depth_m: np.ndarray  # (H, W) float32
+    mask: np.ndarray  # (H, W) bool
+
+
+@dataclass
+class CompletionParams:
+    """Completer settings; defaults are the paper's (Sec. IV) unless a comment says otherwise."""
+
+    surface_weight: float = 1.0
+    depth_weight: float = 0.05
+    mask_weight: float = 0.0002
+    latent_weight: float = 0.0005
+    max_iterations: int = 50
+    surface_points: int = 2000
+    foreground_pixels: int = 300
+    background_pixels: int = 300
+    ray_samples: int = 30
+    occlusion_threshold_m: float = 0.03
+    surface_noise_m: float = 0.001
+    mesh_resolution_m: float | None = None  # None: the species' default
+    damping: float = 0.1
+    seed: int = 0
+    use_surface_term: bool = True
+    use_depth_term: bool = True
+    use_mask_term: bool = True
+    use_latent_term: bool = True
+
+
+class CompletionStatus(enum.Enum):
+    CONVERGED = "converged"
+    MAX_ITERATIONS = "max_iterations"
+    IMPLAUSIBLE = "implausible"
+
+
+@dataclass
+class CompletionInput:
+    species: str
+    points_world: np.ndarray  # (N, 3) float64, metres
+    views: list[ViewObservation] = field(default_factory=list)
+    params: CompletionParams = field(default_factory=CompletionParams)
+
+
+@dataclass
+class CompletionResult:
+    species: str
+    T_world_object: np.ndarray  # (4, 4) Sim(3), rotation block = scale x R
+    scale: float
+    latent: np.ndarray  # (C,)
+    vertices_world: np.ndarray  # (V, 3) float32
+    faces: np.ndarray  # (F, 3) int32
+    status: CompletionStatus
+    status_message: str
+    iterations: int
+    converged: bool
+    term_costs: dict[str, float]
+    cost_history: list[float]
+    timings: dict[str, float]  # "total_s", "initialise_s", "optimise_s", "mesh_s"
+
+
+# Called between LM iterations; raises (DeadlineExceededError / CancelledError) to stop.
+StopCheck = Callable[[], None]

@@ -1,0 +1,1 @@
+"""The mapper service: sessions, panoptic map, tracking (import as fruitmap.mapper)."""
