@@ -1,0 +1,102 @@
+"""Watertight fruit meshes from a star-shaped surface bent by injective maps.
+
+Every procedural fruit is built the same way, which is why every one is watertight and outward
+oriented by construction:
+
+1. a star-shaped surface r(d) > 0 over the unit directions d of an icosphere (a positive radius
+   per direction cannot self-intersect, and keeps the sphere's faces and their orientation);
+2. smooth maps of R^3 that are injective with a positive Jacobian (anisotropic scale, a taper
+   that scales x, y by a positive function of z, a bend that shifts x by a function of z): an
+   embedded surface stays embedded and keeps its orientation;
+3. a uniform scale to the target height and a shift that puts the bounding-box centre at the
+   origin (the object frame of the design brief).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from functools import lru_cache
+
+import numpy as np
+import trimesh
+
+# 5120 faces: fine enough for a 3 mm stem cavity on a 120 mm pepper, cheap to render and sample.
+ICOSPHERE_SUBDIVISIONS = 4
+
+
+@lru_cache(maxsize=4)
+def _unit_icosphere(subdivisions: int) -> tuple[np.ndarray, np.ndarray]:
+    sphere = trimesh.creation.icosphere(subdivisions=subdivisions, radius=1.0)
+    directions = np.asarray(sphere.vertices, dtype=np.float64)
+    directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+    directions.setflags(write=False)
+    faces = np.asarray(sphere.faces, dtype=np.int64)
+    faces.setflags(write=False)
+    return directions, faces
+
+
+def unit_directions(subdivisions: int = ICOSPHERE_SUBDIVISIONS) -> tuple[np.ndarray, np.ndarray]:
+    """Unit vertex directions (V, 3) and outward faces (F, 3) of an icosphere (read-only)."""
+    return _unit_icosphere(subdivisions)
+
+
+def smooth_sphere_noise(
+    directions: np.ndarray, rng: np.random.Generator, *, n_terms: int, max_frequency: float
+) -> np.ndarray:
+    """A random smooth function on the sphere with unit RMS-ish amplitude.
+
+    A sum of plane waves cos(w·d + psi) with |w| <= max_frequency: low frequencies only, so it
+    bends the surface like real fruit irregularity instead of roughening it.
+    """
+    axes = rng.normal(size=(n_terms, 3))
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    frequencies = rng.uniform(0.5, max_frequency, size=n_terms)
+    phases = rng.uniform(0.0, 2.0 * np.pi, size=n_terms)
+    waves = np.cos(directions @ (axes * frequencies[:, None]).T + phases)
+    return waves.sum(axis=1) * np.sqrt(2.0 / n_terms)
+
+
+def star_mesh(
+    radius_fn: Callable[[np.ndarray], np.ndarray],
+    subdivisions: int = ICOSPHERE_SUBDIVISIONS,
+) -> np.ndarray:
+    """Vertices r(d) d of a star-shaped surface; faces are those of `unit_directions`."""
+    directions, _ = unit_directions(subdivisions)
+    radii = radius_fn(directions)
+    if np.any(radii <= 0.0) or not np.all(np.isfinite(radii)):
+        raise ValueError("a star-shaped surface needs a finite positive radius everywhere")
+    return directions * radii[:, None]
+
+
+def taper_xy(vertices: np.ndarray, scale_of_z: Callable[[np.ndarray], np.ndarray]) -> np.ndarray:
+    """(x, y, z) -> (s(z) x, s(z) y, z); injective and orientation preserving for s > 0."""
+    scale = scale_of_z(vertices[:, 2])
+    if np.any(scale <= 0.0):
+        raise ValueError("taper scale must stay positive")
+    out = vertices.copy()
+    out[:, :2] *= scale[:, None]
+    return out
+
+
+def bend(vertices: np.ndarray, offset_of_z: Callable[[np.ndarray], np.ndarray], angle_rad: float):
+    """Shift each point sideways (along the in-plane direction `angle_rad`) by f(z): a shear
+    that depends on z only, so it is a bijection with unit Jacobian determinant."""
+    offset = offset_of_z(vertices[:, 2])
+    out = vertices.copy()
+    out[:, 0] += offset * np.cos(angle_rad)
+    out[:, 1] += offset * np.sin(angle_rad)
+    return out
+
+
+def finish_mesh(vertices: np.ndarray, height_m: float, subdivisions: int = ICOSPHERE_SUBDIVISIONS):
+    """Scale uniformly to `height_m` along z, centre the bounding box at the origin, check it."""
+    _, faces = unit_directions(subdivisions)
+    z_extent = np.ptp(vertices[:, 2])
+    vertices = vertices * (height_m / z_extent)
+    lo, hi = vertices.min(axis=0), vertices.max(axis=0)
+    vertices = vertices - 0.5 * (lo + hi)
+    mesh = trimesh.Trimesh(vertices=vertices, faces=np.array(faces), process=False)
+    # By construction these hold; checking is cheap and turns a parameter bug into a clear error.
+    if not (mesh.is_watertight and mesh.is_winding_consistent and mesh.volume > 0.0):
+        raise RuntimeError("procedural fruit mesh is not a closed outward surface")
+    return mesh

@@ -1,0 +1,139 @@
+"""Procedural sweet peppers: 3 or 4 lobes, shoulders around a stem cavity, tapered blossom end.
+
+Shape model (unit shape first, then scaled to the sampled height; see `radial_mesh`):
+a superquadric of revolution (blocky for exponent > 2) whose radius is modulated around the axis
+by one bump per lobe (each lobe with its own size and angle jitter), pulled in on the axis at the
+top (stem cavity, the peduncle end, +z) and a little at the bottom (blossom end), roughened by
+low-frequency noise, then squeezed to the sampled width/height ratio, tapered towards the bottom
+and bent slightly sideways. No peduncle stub: the top of the bounding box is the lobe shoulders.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+import trimesh
+
+from fruitmap.shapes import radial_mesh
+
+
+@dataclass(frozen=True)
+class SweetPepperParams:
+    """The random parameters of one pepper; lengths relative to the unit shape unless `_m`."""
+
+    height_m: float
+    n_lobes: int
+    # Height / width of the body: ~1 for blocky bell peppers, up to ~1.8 for elongated ones.
+    aspect: float
+    # Superquadric exponent of the side profile: 2 = round, larger = blockier.
+    blockiness: float
+    # Lobe centres and relative sizes; grooves (creases) between neighbouring lobes, with their
+    # relative radial depth and sharpness (von Mises concentration: larger = narrower crease).
+    lobe_angles_rad: tuple[float, ...]
+    lobe_sizes: tuple[float, ...]
+    groove_depth: float
+    groove_sharpness: float
+    # Stem cavity at +z: relative depth and angular half-width.
+    cavity_depth: float
+    cavity_width_rad: float
+    blossom_dimple_depth: float
+    # Bottom width / top width (taper towards the blossom end).
+    taper: float
+    # Cross-section ellipticity (x / y) and irregularity amplitude.
+    ellipticity: float
+    noise_amplitude: float
+    bend: float
+    bend_angle_rad: float
+    noise_seed: int
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def sweet_pepper_params(seed: int) -> SweetPepperParams:
+    """Draw the parameters of pepper `seed` (deterministic)."""
+    rng = np.random.default_rng([seed, 0x5EE7])
+    n_lobes = int(rng.choice([3, 4], p=[0.45, 0.55]))
+    # Most peppers are bell-like; a minority is elongated (Lamuyo / Romano types).
+    elongation = rng.uniform() ** 2
+    aspect = 0.95 + 0.9 * elongation
+    start = rng.uniform(0.0, 2.0 * np.pi)
+    spacing = 2.0 * np.pi / n_lobes
+    angles = start + spacing * np.arange(n_lobes) + rng.uniform(-0.18, 0.18, n_lobes)
+    # Tall peppers must stay narrower to fit the species' bounding sphere (radius 0.08 m).
+    height_m = rng.uniform(0.062, 0.118)
+    return SweetPepperParams(
+        height_m=float(height_m),
+        n_lobes=n_lobes,
+        aspect=float(aspect),
+        blockiness=float(rng.uniform(2.3, 3.6) - 0.6 * elongation),
+        lobe_angles_rad=tuple(float(a) for a in angles),
+        lobe_sizes=tuple(float(s) for s in rng.uniform(0.88, 1.12, n_lobes)),
+        groove_depth=float(rng.uniform(0.08, 0.16)),
+        groove_sharpness=float(rng.uniform(8.0, 20.0)),
+        cavity_depth=float(rng.uniform(0.25, 0.4)),
+        cavity_width_rad=float(rng.uniform(0.2, 0.3)),
+        blossom_dimple_depth=float(rng.uniform(0.03, 0.1)),
+        taper=float(rng.uniform(0.7, 0.95) - 0.35 * elongation),
+        ellipticity=float(rng.uniform(0.9, 1.1)),
+        noise_amplitude=float(rng.uniform(0.012, 0.03)),
+        bend=float(rng.uniform(0.0, 0.05 + 0.12 * elongation)),
+        bend_angle_rad=float(rng.uniform(0.0, 2.0 * np.pi)),
+        noise_seed=int(rng.integers(0, 2**31)),
+    )
+
+
+def _groove_field(phi: np.ndarray, p: SweetPepperParams) -> np.ndarray:
+    """About 1 on the crease half-way between neighbouring lobes, 0 on the lobes."""
+    angles = np.asarray(p.lobe_angles_rad)
+    following = np.roll(angles, -1) + np.where(
+        np.arange(len(angles)) == len(angles) - 1, 2 * np.pi, 0
+    )
+    grooves = 0.5 * (angles + following)
+    return sum(np.exp(p.groove_sharpness * (np.cos(phi - g) - 1.0)) for g in grooves)
+
+
+def _lobe_size_field(phi: np.ndarray, p: SweetPepperParams) -> np.ndarray:
+    """Relative radius change of each lobe around its centre (unequal lobes)."""
+    return sum(
+        (size - 1.0) * np.exp(3.0 * (np.cos(phi - angle) - 1.0))
+        for angle, size in zip(p.lobe_angles_rad, p.lobe_sizes, strict=True)
+    )
+
+
+def _radius(directions: np.ndarray, p: SweetPepperParams) -> np.ndarray:
+    dz = np.clip(directions[:, 2], -1.0, 1.0)
+    rho = np.hypot(directions[:, 0], directions[:, 1])
+    theta = np.arccos(dz)
+    phi = np.arctan2(directions[:, 1], directions[:, 0])
+    # Superquadric of revolution: flat top and bottom, straight sides for blockiness > 2.
+    radius = (rho**p.blockiness + np.abs(dz) ** p.blockiness) ** (-1.0 / p.blockiness)
+    # Lobes fade out at the poles (rho -> 0) and are strongest at the blossom end, where real
+    # peppers stand on their lobes.
+    lobe_weight = rho * (1.0 + 0.4 * np.clip(-dz, 0.0, 1.0))
+    radius *= 1.0 - p.groove_depth * _groove_field(phi, p) * lobe_weight
+    radius *= 1.0 + _lobe_size_field(phi, p) * lobe_weight
+    radius *= 1.0 - p.cavity_depth * np.exp(-0.5 * (theta / p.cavity_width_rad) ** 2)
+    radius *= 1.0 - p.blossom_dimple_depth * np.exp(-0.5 * ((np.pi - theta) / 0.35) ** 2)
+    noise_rng = np.random.default_rng(p.noise_seed)
+    noise = radial_mesh.smooth_sphere_noise(directions, noise_rng, n_terms=8, max_frequency=2.5)
+    return radius * (1.0 + p.noise_amplitude * noise)
+
+
+def generate_sweet_pepper(seed: int) -> trimesh.Trimesh:
+    """Watertight sweet pepper `seed` in the object frame (metres, bbox-centred, +z to peduncle)."""
+    return sweet_pepper_from_params(sweet_pepper_params(seed))
+
+
+def sweet_pepper_from_params(p: SweetPepperParams) -> trimesh.Trimesh:
+    """The mesh for explicit parameters (lets tests and tools vary one parameter at a time)."""
+    vertices = radial_mesh.star_mesh(lambda d: _radius(d, p))
+    vertices[:, 0] *= p.ellipticity / p.aspect
+    vertices[:, 1] /= p.aspect
+    # The unit shape spans z in about [-1, 1]: scale 1 at the shoulders, `taper` at the bottom.
+    vertices = radial_mesh.taper_xy(
+        vertices, lambda z: p.taper + (1.0 - p.taper) * np.clip(0.5 * (z + 1.0), 0.0, 1.0) ** 0.8
+    )
+    vertices = radial_mesh.bend(vertices, lambda z: p.bend * (z - 1.0) ** 2, p.bend_angle_rad)
+    return radial_mesh.finish_mesh(vertices, p.height_m)
