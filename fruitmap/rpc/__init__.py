@@ -1,1 +1,1 @@
-"""fruitmap.rpc."""
+"""gRPC plumbing shared by both servers: array codecs, error mapping, server lifecycle."""

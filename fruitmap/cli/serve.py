@@ -1,0 +1,78 @@
+"""`fruitmap serve completer|mapper`: run a gRPC server until SIGTERM / SIGINT."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+
+
+def _add_common(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--config", help="YAML config file (section `completer:` / `mapper:`)")
+    parser.add_argument("--host", help="address to bind (default [::])")
+    parser.add_argument("--port", type=int, help="port to bind; 0 picks a free one")
+    parser.add_argument("--max-message-mib", type=float, help="max message size (default 64)")
+    parser.add_argument("--max-workers", type=int, help="gRPC handler threads")
+    parser.add_argument("--grace-s", type=float, help="grace period on shutdown (default 10)")
+
+
+def register(subparsers) -> None:
+    serve = subparsers.add_parser("serve", help="run a fruitmap gRPC server")
+    which = serve.add_subparsers(dest="service", metavar="SERVICE", required=True)
+
+    completer = which.add_parser("completer", help="the stateless completer service")
+    _add_common(completer)
+    completer.add_argument(
+        "--max-concurrent",
+        type=int,
+        dest="max_concurrent_requests",
+        help="completions at once (default 2); more get RESOURCE_EXHAUSTED",
+    )
+    completer.add_argument("--device", help="torch device: cpu (default) or cuda")
+    completer.add_argument("--torch-threads", type=int, help="torch threads (default 2)")
+    completer.add_argument(
+        "--prior",
+        action="append",
+        dest="prior_files",
+        help="extra prior file to serve (repeatable)",
+    )
+    completer.set_defaults(func=_run_completer)
+
+    mapper = which.add_parser("mapper", help="the stateful mapper service")
+    _add_common(mapper)
+    mapper.add_argument(
+        "--completer",
+        action="append",
+        dest="completers",
+        help="completer address HOST:PORT (repeatable)",
+    )
+    mapper.add_argument("--checkpoint-dir", help="where sessions are checkpointed")
+    mapper.set_defaults(func=_run_mapper)
+
+
+_COMMON = ("host", "port", "max_message_mib", "max_workers", "grace_s")
+
+
+def _flags(args, names) -> dict:
+    return {name: getattr(args, name, None) for name in (*_COMMON, *names)}
+
+
+def _run_completer(args) -> int:
+    from fruitmap.completer.server import serve
+    from fruitmap.config import CompleterSettings, load_settings
+
+    flags = _flags(args, ("max_concurrent_requests", "device", "torch_threads", "prior_files"))
+    settings = load_settings(CompleterSettings, args.config, **flags)
+    logging.getLogger().setLevel(settings.log_level if args.log_level == "INFO" else args.log_level)
+    serve(settings)
+    return 0
+
+
+def _run_mapper(args) -> int:
+    from fruitmap.config import MapperSettings, load_settings
+    from fruitmap.mapper.server import serve
+
+    settings = load_settings(
+        MapperSettings, args.config, **_flags(args, ("completers", "checkpoint_dir"))
+    )
+    serve(settings)
+    return 0

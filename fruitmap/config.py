@@ -1,0 +1,101 @@
+"""Server settings: defaults < optional YAML config file < environment variables < CLI flags.
+
+The YAML file may hold a `completer:` and a `mapper:` section (or the keys of one server at the
+top level). Environment variables use the prefixes FRUITMAP_COMPLETER_ and FRUITMAP_MAPPER_,
+e.g. FRUITMAP_COMPLETER_PORT=50051.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, ClassVar
+
+import yaml
+from pydantic import Field
+from pydantic_settings import BaseSettings, PydanticBaseSettingsSource, SettingsConfigDict
+
+from fruitmap.errors import InvalidArgumentError
+
+
+class ServerSettings(BaseSettings):
+    """Settings every server has."""
+
+    section: ClassVar[str] = ""
+
+    host: str = Field("[::]", description="address to bind")
+    port: int = Field(50051, ge=0, le=65535, description="port to bind; 0 picks a free one")
+    max_message_mib: float = Field(64.0, gt=0, description="max gRPC message size, both ways")
+    max_workers: int = Field(8, ge=1, description="gRPC handler threads")
+    grace_s: float = Field(10.0, ge=0, description="grace period for in-flight calls on stop")
+    log_level: str = Field("INFO", description="DEBUG, INFO, WARNING or ERROR")
+
+
+class CompleterSettings(ServerSettings):
+    section: ClassVar[str] = "completer"
+    model_config = SettingsConfigDict(env_prefix="FRUITMAP_COMPLETER_", extra="forbid")
+
+    port: int = Field(50051, ge=0, le=65535)
+    max_concurrent_requests: int = Field(
+        2, ge=1, description="completions run at once; more get RESOURCE_EXHAUSTED"
+    )
+    device: str = Field("cpu", description="torch device: cpu or cuda")
+    torch_threads: int = Field(2, ge=1, description="torch intra-op threads per worker")
+    prior_files: list[str] = Field(
+        default_factory=list, description="extra prior files to serve beside the shipped ones"
+    )
+
+
+class MapperSettings(ServerSettings):
+    section: ClassVar[str] = "mapper"
+    model_config = SettingsConfigDict(env_prefix="FRUITMAP_MAPPER_", extra="forbid")
+
+    port: int = Field(50052, ge=0, le=65535)
+    completers: list[str] = Field(
+        default_factory=list, description="completer addresses HOST:PORT; empty = in-process"
+    )
+    checkpoint_dir: str = Field("", description="where sessions are checkpointed; empty = none")
+
+
+class _YamlSection(PydanticBaseSettingsSource):
+    """Reads one server's section of the YAML config file."""
+
+    def __init__(self, settings_cls: type[BaseSettings], values: dict[str, Any]):
+        super().__init__(settings_cls)
+        self._values = values
+
+    def get_field_value(self, field, field_name):  # unused: __call__ returns everything
+        return self._values.get(field_name), field_name, False
+
+    def __call__(self) -> dict[str, Any]:
+        return dict(self._values)
+
+
+def _read_yaml_section(path: Path, section: str) -> dict[str, Any]:
+    try:
+        content = yaml.safe_load(path.read_text()) or {}
+    except (OSError, yaml.YAMLError) as error:
+        raise InvalidArgumentError(f"config file {path}: {error}", reason="BAD_CONFIG") from None
+    if not isinstance(content, dict):
+        raise InvalidArgumentError(f"config file {path}: expected a mapping", reason="BAD_CONFIG")
+    if section in content:
+        content = content[section] or {}
+    return {k: v for k, v in content.items() if k not in ("completer", "mapper")}
+
+
+def load_settings(
+    settings_cls: type[ServerSettings], config_file: str | None = None, **flags: Any
+) -> ServerSettings:
+    """Builds settings from (in rising precedence) defaults, config file, environment, flags."""
+    file_values = _read_yaml_section(Path(config_file), settings_cls.section) if config_file else {}
+    flag_values = {k: v for k, v in flags.items() if v is not None}
+
+    class _Settings(settings_cls):
+        @classmethod
+        def settings_customise_sources(cls, settings_cls, init_settings, env_settings, **_):
+            return (init_settings, env_settings, _YamlSection(settings_cls, file_values))
+
+    try:
+        settings = _Settings(**flag_values)
+    except ValueError as error:
+        raise InvalidArgumentError(f"invalid settings: {error}", reason="BAD_CONFIG") from None
+    return settings_cls.model_validate(settings.model_dump())

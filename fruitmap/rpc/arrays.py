@@ -1,0 +1,210 @@
+"""Conversion between numpy arrays / images / transforms and their fruitmap.v1 messages.
+
+Every decoder validates what it reads and raises InvalidArgumentError naming the field, so a
+servicer can pass a client's message straight in and get an actionable error back.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from fruitmap.errors import InvalidArgumentError
+from fruitmap.v1 import common_pb2
+
+_DTYPES = {
+    common_pb2.DTYPE_UINT8: np.dtype("<u1"),
+    common_pb2.DTYPE_UINT16: np.dtype("<u2"),
+    common_pb2.DTYPE_UINT32: np.dtype("<u4"),
+    common_pb2.DTYPE_INT32: np.dtype("<i4"),
+    common_pb2.DTYPE_INT64: np.dtype("<i8"),
+    common_pb2.DTYPE_FLOAT32: np.dtype("<f4"),
+    common_pb2.DTYPE_FLOAT64: np.dtype("<f8"),
+}
+_DTYPE_CODES = {dtype.newbyteorder("="): code for code, dtype in _DTYPES.items()}
+
+
+def ndarray_to_proto(array: np.ndarray) -> common_pb2.NDArray:
+    """Packs an array as little-endian C-order bytes with its dtype and shape."""
+    array = np.asarray(array)
+    code = _DTYPE_CODES.get(array.dtype.newbyteorder("="))
+    if code is None:
+        raise InvalidArgumentError(f"dtype {array.dtype} cannot be sent", reason="BAD_DTYPE")
+    data = np.ascontiguousarray(array, dtype=_DTYPES[code]).tobytes()
+    return common_pb2.NDArray(dtype=code, shape=list(array.shape), data=data)
+
+
+def ndarray_from_proto(
+    message: common_pb2.NDArray,
+    field: str,
+    *,
+    dtypes: tuple[str, ...] | None = None,
+    ndim: int | None = None,
+    last_dim: int | None = None,
+) -> np.ndarray:
+    """Unpacks an NDArray, checking dtype, byte count and (optionally) rank and last dimension."""
+    if message.dtype not in _DTYPES:
+        raise InvalidArgumentError(f"{field}: dtype is unspecified or unknown", reason="BAD_DTYPE")
+    dtype = _DTYPES[message.dtype]
+    if dtypes is not None and dtype.name not in dtypes:
+        raise InvalidArgumentError(
+            f"{field}: dtype {dtype.name} not accepted (accepted: {', '.join(dtypes)})",
+            reason="BAD_DTYPE",
+        )
+    shape = tuple(int(n) for n in message.shape)
+    if any(n < 0 for n in shape):
+        raise InvalidArgumentError(
+            f"{field}: negative dimension in shape {shape}", reason="BAD_SHAPE"
+        )
+    if ndim is not None and len(shape) != ndim:
+        raise InvalidArgumentError(
+            f"{field}: expected {ndim} dimensions, got shape {shape}", reason="BAD_SHAPE"
+        )
+    if last_dim is not None and (not shape or shape[-1] != last_dim):
+        raise InvalidArgumentError(
+            f"{field}: expected last dimension {last_dim}, got shape {shape}", reason="BAD_SHAPE"
+        )
+    expected = int(np.prod(shape, dtype=np.int64)) * dtype.itemsize
+    if len(message.data) != expected:
+        raise InvalidArgumentError(
+            f"{field}: shape {shape} of {dtype.name} needs {expected} bytes, "
+            f"got {len(message.data)}",
+            reason="BAD_SHAPE",
+        )
+    return np.frombuffer(message.data, dtype=dtype).reshape(shape).astype(dtype.newbyteorder("="))
+
+
+def image_to_proto(
+    image: np.ndarray, encoding: str = "png", jpeg_quality: int = 90
+) -> common_pb2.Image:
+    """Encodes an image (H x W, or H x W x 3 RGB) as raw bytes, PNG or JPEG."""
+    image = np.asarray(image)
+    if encoding == "raw":
+        return common_pb2.Image(encoding=common_pb2.IMAGE_ENCODING_RAW, raw=ndarray_to_proto(image))
+    bgr = cv2.cvtColor(image, cv2.COLOR_RGB2BGR) if image.ndim == 3 else image
+    if encoding == "png":
+        ok, buffer = cv2.imencode(".png", bgr)
+        code = common_pb2.IMAGE_ENCODING_PNG
+    elif encoding == "jpeg":
+        ok, buffer = cv2.imencode(".jpg", bgr, [cv2.IMWRITE_JPEG_QUALITY, jpeg_quality])
+        code = common_pb2.IMAGE_ENCODING_JPEG
+    else:
+        raise InvalidArgumentError(f"unknown image encoding {encoding!r}", reason="BAD_ENCODING")
+    if not ok:
+        raise InvalidArgumentError(f"could not encode a {image.dtype} image as {encoding}")
+    return common_pb2.Image(encoding=code, encoded=buffer.tobytes())
+
+
+def image_from_proto(message: common_pb2.Image, field: str) -> np.ndarray:
+    """Decodes an Image message to H x W (or H x W x 3 RGB) keeping its bit depth."""
+    if message.encoding == common_pb2.IMAGE_ENCODING_RAW:
+        image = ndarray_from_proto(message.raw, f"{field}.raw")
+        if image.ndim not in (2, 3):
+            raise InvalidArgumentError(
+                f"{field}: an image has 2 or 3 dimensions, got shape {image.shape}",
+                reason="BAD_SHAPE",
+            )
+        return image
+    if message.encoding in (common_pb2.IMAGE_ENCODING_PNG, common_pb2.IMAGE_ENCODING_JPEG):
+        if not message.encoded:
+            raise InvalidArgumentError(f"{field}: encoded image is empty", reason="BAD_IMAGE")
+        buffer = np.frombuffer(message.encoded, dtype=np.uint8)
+        image = cv2.imdecode(buffer, cv2.IMREAD_UNCHANGED)
+        if image is None:
+            raise InvalidArgumentError(
+                f"{field}: bytes are not a decodable image", reason="BAD_IMAGE"
+            )
+        if image.ndim == 3:
+            image = cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
+        return image
+    raise InvalidArgumentError(f"{field}: image encoding is unspecified", reason="BAD_ENCODING")
+
+
+def _matrix_from(values, field: str) -> np.ndarray:
+    if len(values) != 16:
+        raise InvalidArgumentError(
+            f"{field}: a transform has 16 values (4x4 row-major), got {len(values)}",
+            reason="BAD_TRANSFORM",
+        )
+    matrix = np.asarray(values, dtype=np.float64).reshape(4, 4)
+    if not np.all(np.isfinite(matrix)):
+        raise InvalidArgumentError(f"{field}: contains NaN or Inf", reason="NON_FINITE")
+    if not np.allclose(matrix[3], [0.0, 0.0, 0.0, 1.0], atol=1e-9):
+        raise InvalidArgumentError(f"{field}: last row must be 0 0 0 1", reason="BAD_TRANSFORM")
+    return matrix
+
+
+def se3_from_proto(message: common_pb2.SE3, field: str, tolerance: float = 1e-4) -> np.ndarray:
+    """A 4x4 rigid transform; rejects a rotation block that is not a rotation."""
+    matrix = _matrix_from(message.matrix, field)
+    rotation = matrix[:3, :3]
+    error = np.abs(rotation @ rotation.T - np.eye(3)).max()
+    if error > tolerance or np.linalg.det(rotation) < 0:
+        raise InvalidArgumentError(
+            f"{field}: rotation block is not a rotation (|R R^T - I| = {error:.2g}, "
+            f"det = {np.linalg.det(rotation):.4g})",
+            reason="NOT_A_ROTATION",
+        )
+    return matrix
+
+
+def sim3_from_proto(message: common_pb2.Sim3, field: str, tolerance: float = 1e-4) -> np.ndarray:
+    """A 4x4 similarity transform (rotation block = scale x R with scale > 0)."""
+    matrix = _matrix_from(message.matrix, field)
+    block = matrix[:3, :3]
+    scale = np.cbrt(np.linalg.det(block))
+    if not scale > 0:
+        raise InvalidArgumentError(f"{field}: scale must be positive", reason="BAD_TRANSFORM")
+    rotation = block / scale
+    if np.abs(rotation @ rotation.T - np.eye(3)).max() > tolerance:
+        raise InvalidArgumentError(
+            f"{field}: rotation block is not scale x rotation", reason="NOT_A_ROTATION"
+        )
+    return matrix
+
+
+def se3_to_proto(matrix: np.ndarray) -> common_pb2.SE3:
+    return common_pb2.SE3(matrix=np.asarray(matrix, dtype=np.float64).reshape(16).tolist())
+
+
+def sim3_to_proto(matrix: np.ndarray) -> common_pb2.Sim3:
+    return common_pb2.Sim3(matrix=np.asarray(matrix, dtype=np.float64).reshape(16).tolist())
+
+
+def intrinsics_from_proto(message: common_pb2.CameraIntrinsics, field: str) -> np.ndarray:
+    """The 3x3 pinhole matrix K; rejects non-positive or non-finite focal lengths."""
+    values = np.array([message.fx, message.fy, message.cx, message.cy], dtype=np.float64)
+    if not np.all(np.isfinite(values)) or message.fx <= 0 or message.fy <= 0:
+        raise InvalidArgumentError(
+            f"{field}: focal lengths must be positive and finite", reason="BAD_INTRINSICS"
+        )
+    return np.array([[message.fx, 0.0, message.cx], [0.0, message.fy, message.cy], [0.0, 0.0, 1.0]])
+
+
+def intrinsics_to_proto(K: np.ndarray, width: int, height: int) -> common_pb2.CameraIntrinsics:
+    return common_pb2.CameraIntrinsics(
+        width=int(width),
+        height=int(height),
+        fx=float(K[0, 0]),
+        fy=float(K[1, 1]),
+        cx=float(K[0, 2]),
+        cy=float(K[1, 2]),
+    )
+
+
+def mesh_to_proto(vertices: np.ndarray, faces: np.ndarray, ply: bytes = b"") -> common_pb2.Mesh:
+    return common_pb2.Mesh(
+        vertices=ndarray_to_proto(np.asarray(vertices, dtype=np.float32)),
+        faces=ndarray_to_proto(np.asarray(faces, dtype=np.int32)),
+        ply=ply,
+    )
+
+
+def mesh_from_proto(message: common_pb2.Mesh, field: str) -> tuple[np.ndarray, np.ndarray]:
+    vertices = ndarray_from_proto(
+        message.vertices, f"{field}.vertices", dtypes=("float32", "float64"), ndim=2, last_dim=3
+    )
+    faces = ndarray_from_proto(
+        message.faces, f"{field}.faces", dtypes=("int32", "int64", "uint32"), ndim=2, last_dim=3
+    )
+    return vertices, faces

@@ -1,0 +1,121 @@
+"""The one place where domain errors become gRPC statuses.
+
+Each FruitmapError subclass maps to one status code; the status carries google.rpc details: an
+ErrorInfo (reason, domain, metadata) that a client can switch on, and a RetryInfo when the server
+knows when a retry can succeed (a full worker).
+"""
+
+from __future__ import annotations
+
+import functools
+import inspect
+import logging
+
+import grpc
+from google.protobuf import duration_pb2
+from google.rpc import code_pb2, error_details_pb2, status_pb2
+from grpc_status import rpc_status
+
+from fruitmap import errors
+
+ERROR_DOMAIN = "fruitmap.v1"
+
+_log = logging.getLogger(__name__)
+
+# Most specific first: isinstance() picks the first match.
+STATUS_BY_ERROR: list[tuple[type[errors.FruitmapError], grpc.StatusCode]] = [
+    (errors.InvalidArgumentError, grpc.StatusCode.INVALID_ARGUMENT),
+    (errors.NotFoundError, grpc.StatusCode.NOT_FOUND),
+    (errors.AlreadyExistsError, grpc.StatusCode.ALREADY_EXISTS),
+    (errors.FailedPreconditionError, grpc.StatusCode.FAILED_PRECONDITION),
+    (errors.ResourceExhaustedError, grpc.StatusCode.RESOURCE_EXHAUSTED),
+    (errors.UnavailableError, grpc.StatusCode.UNAVAILABLE),
+    (errors.DeadlineExceededError, grpc.StatusCode.DEADLINE_EXCEEDED),
+    (errors.CancelledError, grpc.StatusCode.CANCELLED),
+    # A fit that cannot produce a result is a property of the data sent, not a server fault.
+    (errors.FittingError, grpc.StatusCode.FAILED_PRECONDITION),
+]
+
+
+def status_code_for(error: errors.FruitmapError) -> grpc.StatusCode:
+    for error_type, code in STATUS_BY_ERROR:
+        if isinstance(error, error_type):
+            return code
+    return grpc.StatusCode.INTERNAL
+
+
+def to_rpc_status(error: errors.FruitmapError) -> grpc.Status:
+    """A grpc.Status with the code, message and google.rpc details of `error`."""
+    code = status_code_for(error)
+    info = error_details_pb2.ErrorInfo(
+        reason=error.reason, domain=ERROR_DOMAIN, metadata=error.metadata
+    )
+    status = status_pb2.Status(code=getattr(code_pb2, code.name), message=error.message)
+    status.details.add().Pack(info)
+    retry_after_s = getattr(error, "retry_after_s", None)
+    if retry_after_s is not None:
+        delay = duration_pb2.Duration()
+        delay.FromNanoseconds(int(retry_after_s * 1e9))
+        status.details.add().Pack(error_details_pb2.RetryInfo(retry_delay=delay))
+    return rpc_status.to_status(status)
+
+
+def error_info_from(rpc_error: grpc.RpcError) -> error_details_pb2.ErrorInfo | None:
+    """The ErrorInfo detail of a failed call (client side), if the server sent one."""
+    status = rpc_status.from_call(rpc_error)
+    if status is None:
+        return None
+    for detail in status.details:
+        if detail.Is(error_details_pb2.ErrorInfo.DESCRIPTOR):
+            info = error_details_pb2.ErrorInfo()
+            detail.Unpack(info)
+            return info
+    return None
+
+
+def retry_delay_s_from(rpc_error: grpc.RpcError) -> float | None:
+    """The RetryInfo delay of a failed call in seconds, if the server sent one."""
+    status = rpc_status.from_call(rpc_error)
+    if status is None:
+        return None
+    for detail in status.details:
+        if detail.Is(error_details_pb2.RetryInfo.DESCRIPTOR):
+            info = error_details_pb2.RetryInfo()
+            detail.Unpack(info)
+            return info.retry_delay.ToNanoseconds() / 1e9
+    return None
+
+
+def _abort(context: grpc.ServicerContext, error: Exception, method: str):
+    if context.code() not in (None, grpc.StatusCode.OK):
+        raise error  # the servicer already aborted with its own status: keep it
+    if isinstance(error, errors.FruitmapError):
+        _log.info("%s: %s [%s]", method, error.message, error.reason)
+        context.abort_with_status(to_rpc_status(error))
+    _log.exception("%s: unexpected error", method)
+    context.abort_with_status(
+        to_rpc_status(errors.FruitmapError(f"internal error: {error}", reason="INTERNAL"))
+    )
+
+
+def translate_errors(method):
+    """Decorates a servicer method (unary or streaming) so raised FruitmapErrors become statuses."""
+    if inspect.isgeneratorfunction(method):
+
+        @functools.wraps(method)
+        def stream_wrapper(self, request, context):
+            try:
+                yield from method(self, request, context)
+            except Exception as error:
+                _abort(context, error, method.__qualname__)
+
+        return stream_wrapper
+
+    @functools.wraps(method)
+    def unary_wrapper(self, request, context):
+        try:
+            return method(self, request, context)
+        except Exception as error:
+            _abort(context, error, method.__qualname__)
+
+    return unary_wrapper
