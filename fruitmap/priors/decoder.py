@@ -1,0 +1,231 @@
+"""The DeepSDF decoder D(x, z) -> signed distance, sized for CPU.
+
+A ReLU MLP as in DeepSDF (Park et al., CVPR 2019), made small: a few layers of modest width, the
+input [x / R, z] optionally concatenated again at one hidden layer (DeepSDF's skip connection),
+and a tanh output scaled to ± clamp distance, so the SDF is bounded like the clamped training
+targets. Points are object-frame metres; they are divided by the species' radius bound R inside,
+so every species sees inputs in the unit ball.
+
+The completer's hot path, `sdf_and_jacobians`, evaluates one latent over many points: the latent
+part of every layer that sees z is folded into that layer's bias once (W_x x + (W_z z + b)), and
+the Jacobians w.r.t. point and latent come from a hand-written backward pass through the ReLU
+masks (d out / d in = W_L diag(active) ... W_1 diag(active) W_0), with no autograd graph.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import torch
+from torch import Tensor, nn
+
+from fruitmap.errors import InvalidArgumentError
+
+# Rows per block of the fast path (see SdfDecoder.sdf_and_jacobians).
+_CHUNK_ROWS = 4096
+
+ARCHITECTURE_KEYS = (
+    "latent_size",
+    "hidden_width",
+    "hidden_layers",
+    "skip_layer",
+    "radius_bound_m",
+    "clamp_distance_m",
+)
+
+
+class SdfDecoder(nn.Module):
+    """D(x, z): object-frame points in metres and a shape latent to a signed distance in metres.
+
+    Args:
+        latent_size: C, the size of the shape code.
+        hidden_width: units per hidden layer.
+        hidden_layers: number of hidden (ReLU) layers, >= 1.
+        skip_layer: index (1 .. hidden_layers-1) of the hidden layer whose input is
+            [h, x / R, z] (DeepSDF's skip connection), or None for a plain MLP.
+        radius_bound_m: R; points are divided by it so that the fruit lies in the unit ball.
+        clamp_distance_m: delta; the output is delta * tanh(.), within ± delta.
+    """
+
+    def __init__(
+        self,
+        *,
+        latent_size: int = 32,
+        hidden_width: int = 128,
+        hidden_layers: int = 4,
+        skip_layer: int | None = None,
+        radius_bound_m: float = 0.08,
+        clamp_distance_m: float = 0.1,
+    ):
+        super().__init__()
+        if latent_size < 1 or hidden_width < 1 or hidden_layers < 1:
+            raise InvalidArgumentError(
+                "latent_size, hidden_width and hidden_layers must be >= 1",
+                reason="BAD_ARCHITECTURE",
+            )
+        if skip_layer is not None and not 1 <= skip_layer < hidden_layers:
+            raise InvalidArgumentError(
+                f"skip_layer must be None or in 1..{hidden_layers - 1}, got {skip_layer}",
+                reason="BAD_ARCHITECTURE",
+            )
+        if not (radius_bound_m > 0 and clamp_distance_m > 0):
+            raise InvalidArgumentError(
+                "radius_bound_m and clamp_distance_m must be > 0", reason="BAD_ARCHITECTURE"
+            )
+        self.latent_size = int(latent_size)
+        self.hidden_width = int(hidden_width)
+        self.hidden_layers = int(hidden_layers)
+        self.skip_layer = None if skip_layer is None else int(skip_layer)
+        self.radius_bound_m = float(radius_bound_m)
+        self.clamp_distance_m = float(clamp_distance_m)
+        input_size = 3 + self.latent_size
+        layers = []
+        for index in range(self.hidden_layers):
+            if index == 0:
+                fan_in = input_size
+            elif index == self.skip_layer:
+                fan_in = self.hidden_width + input_size
+            else:
+                fan_in = self.hidden_width
+            layers.append(nn.Linear(fan_in, self.hidden_width))
+        self.hidden = nn.ModuleList(layers)
+        self.output = nn.Linear(self.hidden_width, 1)
+
+    @property
+    def architecture(self) -> dict[str, Any]:
+        """Keyword arguments that rebuild this decoder: SdfDecoder(**decoder.architecture)."""
+        return {
+            "latent_size": self.latent_size,
+            "hidden_width": self.hidden_width,
+            "hidden_layers": self.hidden_layers,
+            "skip_layer": self.skip_layer,
+            "radius_bound_m": self.radius_bound_m,
+            "clamp_distance_m": self.clamp_distance_m,
+        }
+
+    def parameter_count(self) -> int:
+        return sum(p.numel() for p in self.parameters())
+
+    def _check(self, points: Tensor, latent: Tensor, batched_latent: bool) -> tuple[Tensor, Tensor]:
+        if points.ndim != 2 or points.shape[1] != 3:
+            raise InvalidArgumentError(
+                f"points must be (N,3), got {tuple(points.shape)}", reason="BAD_POINTS"
+            )
+        C = self.latent_size
+        ok = latent.shape == (C,) or (batched_latent and latent.shape == (points.shape[0], C))
+        if not ok:
+            expected = f"({C},)" + (f" or ({points.shape[0]},{C})" if batched_latent else "")
+            raise InvalidArgumentError(
+                f"latent must be {expected}, got {tuple(latent.shape)}", reason="BAD_LATENT"
+            )
+        weight = self.output.weight
+        return (
+            points.to(device=weight.device, dtype=weight.dtype),
+            latent.to(device=weight.device, dtype=weight.dtype),
+        )
+
+    def forward(self, points: Tensor, latent: Tensor) -> Tensor:
+        """SDF (N,) in metres at `points` (N,3) for one latent (C,) or one per point (N,C).
+
+        Differentiable w.r.t. everything (training and tests use it).
+        """
+        points, latent = self._check(points, latent, batched_latent=True)
+        x = points / self.radius_bound_m
+        if latent.ndim == 1:
+            latent = latent.expand(points.shape[0], -1)
+        inputs = torch.cat([x, latent], dim=1)
+        h = inputs
+        for index, layer in enumerate(self.hidden):
+            if index == self.skip_layer:
+                h = torch.cat([h, inputs], dim=1)
+            h = torch.relu(layer(h))
+        return self.clamp_distance_m * torch.tanh(self.output(h).squeeze(1))
+
+    def _split(self, index: int) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+        """(W_h, W_x, W_z, b) of hidden layer `index`; W_h is empty for the first layer."""
+        layer = self.hidden[index]
+        weight = layer.weight
+        offset = 0 if index == 0 else self.hidden_width
+        return (
+            weight[:, :offset],
+            weight[:, offset : offset + 3],
+            weight[:, offset + 3 :],
+            layer.bias,
+        )
+
+    @torch.no_grad()
+    def sdf_and_jacobians(self, points: Tensor, latent: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        """SDF (N,), dSDF/dpoint (N,3) and dSDF/dlatent (N,C) for one latent (C,), in one pass.
+
+        Rows are independent, so the per-point Jacobians come from one hand-written backward pass
+        over all points. Same dtype as the decoder's parameters (float32 or float64); no graph.
+        """
+        points, latent = self._check(points, latent, batched_latent=False)
+        # Fold the per-fruit constant W_z z + b once, instead of multiplying z for every point.
+        folded = {}
+        for index in (0, self.skip_layer):
+            if index is not None:
+                _, _, W_z, b = self._split(index)
+                folded[index] = torch.addmv(b, W_z, latent)
+        n = points.shape[0]
+        sdf = points.new_empty(n)
+        d_x = points.new_empty(n, 3)
+        d_z = points.new_empty(n, self.latent_size)
+        # Chunks keep the (chunk, H) activations in cache: the element-wise steps, not the
+        # matrix products, dominate on CPU (measured: 4096 rows ~1.5x faster than 20k at once).
+        for start in range(0, n, _CHUNK_ROWS):
+            stop = min(start + _CHUNK_ROWS, n)
+            self._chunk(
+                points[start:stop], folded, sdf[start:stop], d_x[start:stop], d_z[start:stop]
+            )
+        return sdf, d_x, d_z
+
+    def _chunk(self, points: Tensor, folded: dict, sdf: Tensor, d_x: Tensor, d_z: Tensor) -> None:
+        x = points / self.radius_bound_m
+        inactive: list[Tensor] = []
+        h = x
+        for index, layer in enumerate(self.hidden):
+            if index == 0:
+                pre = torch.addmm(folded[0], x, self._split(0)[1].t())
+            elif index == self.skip_layer:
+                W_h, W_x, _, _ = self._split(index)
+                pre = torch.addmm(folded[index], h, W_h.t())
+                pre.addmm_(x, W_x.t())
+            else:
+                pre = torch.addmm(layer.bias, h, layer.weight.t())
+            off = pre <= 0
+            h = pre.masked_fill_(off, 0.0)  # ReLU, keeping its mask for the backward pass
+            inactive.append(off)
+        t = torch.tanh(torch.addmv(self.output.bias, h, self.output.weight[0]))
+        torch.mul(t, self.clamp_distance_m, out=sdf)
+
+        # Backward: g = dSDF / d(pre-activation of the current layer), (rows, H).
+        d_out = (1.0 - t * t).mul_(self.clamp_distance_m / self.radius_bound_m)
+        g = d_out[:, None] * self.output.weight  # (rows,1) * (1,H); / R: points entered as x / R
+        d_x.zero_()
+        d_z.zero_()
+        for index in range(self.hidden_layers - 1, -1, -1):
+            g.masked_fill_(inactive[index], 0.0)
+            if index == 0 or index == self.skip_layer:
+                W_h, W_x, W_z, _ = self._split(index)
+                d_x.addmm_(g, W_x)
+                d_z.addmm_(g, W_z)
+                if index == 0:
+                    break
+                g = g @ W_h
+            else:
+                g = g @ self.hidden[index].weight
+        # g carried the 1 / R of the point input; undo it for the latent, which enters unscaled.
+        d_z.mul_(self.radius_bound_m)
+
+
+def build_decoder(architecture: dict[str, Any]) -> SdfDecoder:
+    """An untrained SdfDecoder from an architecture dict; InvalidArgumentError on bad keys."""
+    missing = [key for key in ARCHITECTURE_KEYS if key not in architecture]
+    unknown = [key for key in architecture if key not in ARCHITECTURE_KEYS]
+    if missing or unknown:
+        raise InvalidArgumentError(
+            f"architecture dict: missing keys {missing}, unknown keys {unknown}",
+            reason="BAD_ARCHITECTURE",
+        )
+    return SdfDecoder(**architecture)
