@@ -1,0 +1,43 @@
+#!/usr/bin/env bash
+# Idempotent set-up for a fresh machine: system library, .venv/, pinned torch, the project.
+# A second run only checks (a stamp of pyproject.toml's hash skips the pip steps).
+set -euo pipefail
+root=$(cd "$(dirname "$0")/.." && pwd)
+cd "$root"
+
+# 1. open3d needs libusb-1.0 at import time (design brief, field notes).
+if ! ldconfig -p 2>/dev/null | grep -q 'libusb-1.0.so.0'; then
+  if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
+    echo "setup: installing libusb-1.0-0 (needed by open3d)"
+    apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq libusb-1.0-0 >/dev/null
+  else
+    echo "setup: open3d needs the system library libusb-1.0." >&2
+    echo "       Install it, e.g. 'sudo apt-get install libusb-1.0-0' (Debian/Ubuntu)," >&2
+    echo "       'sudo dnf install libusb1' (Fedora), then run this again." >&2
+    exit 1
+  fi
+fi
+
+# 2. The virtual environment at .venv/ (Python >= 3.11).
+python=${PYTHON:-python3}
+if [ ! -x .venv/bin/python ]; then
+  "$python" -c 'import sys; sys.exit(sys.version_info < (3, 11))' || {
+    echo "setup: Python >= 3.11 is needed ($python is $("$python" --version 2>&1))" >&2; exit 1; }
+  echo "setup: creating .venv/"
+  "$python" -m venv .venv
+fi
+
+# 3. torch first, pinned: an unpinned torch pulls a multi-GB CUDA build; then the project.
+stamp=.venv/.fruitmap-setup
+want=$(sha256sum pyproject.toml | cut -d' ' -f1)
+if [ "$(cat "$stamp" 2>/dev/null)" != "$want" ]; then
+  .venv/bin/python -m pip install -q --upgrade pip
+  if ! .venv/bin/python -c 'import torch' 2>/dev/null; then
+    echo "setup: installing torch==2.13.0"
+    .venv/bin/python -m pip install -q torch==2.13.0
+  fi
+  echo "setup: installing fruitmap (editable, dev extras)"
+  .venv/bin/python -m pip install -q -e ".[dev]"
+  echo "$want" > "$stamp"
+fi
