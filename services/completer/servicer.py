@@ -9,10 +9,11 @@ from __future__ import annotations
 
 import logging
 import threading
-
-import grpc
+import time
+from collections.abc import Callable
 
 import fruitmap
+from fruitmap.errors import CancelledError, DeadlineExceededError, ResourceExhaustedError
 from fruitmap.rpc.status import translate_errors
 from fruitmap.v1 import common_pb2, completer_pb2, completer_pb2_grpc
 
@@ -31,6 +32,10 @@ class CompleterServicer(completer_pb2_grpc.CompleterServiceServicer):
         self.torch_threads = torch_threads
         self._active = 0
         self._lock = threading.Lock()
+        self._started_at: dict[int, float] = {}  # slot token -> monotonic start time
+        self._next_token = 0
+        # Running estimate of one completion's duration, for the RetryInfo of a full worker.
+        self._typical_s = _INITIAL_TYPICAL_S
 
     @property
     def active_requests(self) -> int:
@@ -65,6 +70,70 @@ class CompleterServicer(completer_pb2_grpc.CompleterServiceServicer):
             torch_threads=self.torch_threads,
         )
 
+    @translate_errors
     def Complete(self, request, context):
-        # Filled in by the completer issue; until then an honest UNIMPLEMENTED.
-        context.abort(grpc.StatusCode.UNIMPLEMENTED, "Complete is not implemented yet")
+        from fruitmap.completer.pipeline import complete
+        from fruitmap.completer.request_codec import input_from_request, response_from_result
+
+        token = self._acquire_slot()
+        try:
+            stop_check = stop_check_for(context)
+            inp = input_from_request(request)
+            prior = self.prior_store.get(inp.species)
+            stop_check()  # the deadline may have passed while the request was decoded
+            result = complete(inp, prior, stop_check=stop_check, device=self.device)
+            return response_from_result(
+                result, request_id=request.request_id, include_ply=request.include_ply
+            )
+        finally:
+            self._release_slot(token)
+
+    def _acquire_slot(self) -> int:
+        """Takes a slot without waiting, or raises RESOURCE_EXHAUSTED with a retry estimate."""
+        with self._lock:
+            if self._active >= self.max_concurrent:
+                now = time.monotonic()
+                # The soonest a running completion should end, by the typical duration so far.
+                remaining = min(self._typical_s - (now - t) for t in self._started_at.values())
+                retry_after_s = min(max(remaining, _MIN_RETRY_S), _MAX_RETRY_S)
+                raise ResourceExhaustedError(
+                    f"worker busy: {self._active} of {self.max_concurrent} completions running; "
+                    f"retry in {retry_after_s:.2f} s or use another replica",
+                    retry_after_s=retry_after_s,
+                    reason="WORKER_BUSY",
+                    metadata={"active": self._active, "max_concurrent": self.max_concurrent},
+                )
+            self._active += 1
+            self._next_token += 1
+            self._started_at[self._next_token] = time.monotonic()
+            return self._next_token
+
+    def _release_slot(self, token: int) -> None:
+        with self._lock:
+            duration_s = time.monotonic() - self._started_at.pop(token)
+            self._active -= 1
+            self._typical_s += _TYPICAL_RATE * (duration_s - self._typical_s)
+
+
+_INITIAL_TYPICAL_S = 1.0
+_TYPICAL_RATE = 0.2  # exponential moving average weight of the newest duration
+_MIN_RETRY_S, _MAX_RETRY_S = 0.05, 30.0
+
+
+def stop_check_for(context) -> Callable[[], None]:
+    """A StopCheck for the LM loop: raises once the call is cancelled or past its deadline.
+
+    Cancellation is cooperative (gRPC examples): the RPC's termination callback sets an event
+    that the loop polls between iterations; the deadline is read from `time_remaining()`.
+    """
+    terminated = threading.Event()
+    context.add_callback(terminated.set)
+
+    def stop_check() -> None:
+        remaining_s = context.time_remaining()
+        if remaining_s is not None and remaining_s <= 0:
+            raise DeadlineExceededError("the call's deadline passed during the completion")
+        if terminated.is_set() or not context.is_active():
+            raise CancelledError("the client cancelled the call")
+
+    return stop_check

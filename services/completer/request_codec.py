@@ -1,0 +1,344 @@
+"""CompleteRequest / CompleteResponse <-> completion domain types, with full validation.
+
+The server decodes a client's request with `input_from_request` and encodes the result with
+`response_from_result`; the client does the reverse (`request_from_input`, `result_from_response`).
+Every rejection is an InvalidArgumentError whose `reason` says what kind of fault it is and
+whose message names the field (`views[2].mask`), so a caller can fix its request:
+
+    MISSING_SPECIES, TOO_FEW_POINTS, TOO_MANY_VIEWS, NON_FINITE, BAD_DTYPE, BAD_SHAPE,
+    SIZE_MISMATCH, NOT_A_ROTATION, BAD_TRANSFORM, BAD_INTRINSICS, BAD_DEPTH, EMPTY_MASK,
+    BAD_IMAGE, BAD_ENCODING, BAD_PARAMETER, NOTHING_TO_FIT
+"""
+
+from __future__ import annotations
+
+import io
+import math
+
+import numpy as np
+
+from fruitmap.completer.types import (
+    CompletionInput,
+    CompletionParams,
+    CompletionResult,
+    CompletionStatus,
+    ViewObservation,
+)
+from fruitmap.errors import InvalidArgumentError
+from fruitmap.rpc import arrays
+from fruitmap.v1 import completer_pb2
+
+# Fewer points than this cannot constrain 7 pose + 32 shape unknowns robustly; a 3 mm fruit
+# submap of even a small, mostly hidden strawberry holds several hundred.
+MIN_POINTS = 50
+# More views than this only cost time (the paper uses the frames of one pass, a handful).
+MAX_VIEWS = 32
+# Depth PNGs carry millimetres: the sequence folder's and RealSense's convention.
+DEPTH_SCALE_MM = 1000.0
+
+_STATUS_TO_PROTO = {
+    CompletionStatus.CONVERGED: completer_pb2.COMPLETION_STATUS_CONVERGED,
+    CompletionStatus.MAX_ITERATIONS: completer_pb2.COMPLETION_STATUS_MAX_ITERATIONS,
+    CompletionStatus.IMPLAUSIBLE: completer_pb2.COMPLETION_STATUS_IMPLAUSIBLE,
+}
+_STATUS_FROM_PROTO = {code: status for status, code in _STATUS_TO_PROTO.items()}
+
+# Accepted range of each parameter override: (low, high, low inclusive).
+_FLOAT_RANGES = {
+    "surface_weight": (0.0, 1e6, True),
+    "depth_weight": (0.0, 1e6, True),
+    "mask_weight": (0.0, 1e6, True),
+    "latent_weight": (0.0, 1e6, True),
+    "occlusion_threshold_m": (0.0, 1.0, False),
+    "surface_noise_m": (0.0, 0.05, False),
+    "mesh_resolution_m": (0.0002, 0.02, True),
+    "damping": (0.0, 1e6, True),
+}
+_INT_RANGES = {
+    "max_iterations": (1, 1000),
+    "surface_points": (1, 100_000),
+    "foreground_pixels": (0, 100_000),
+    "background_pixels": (0, 100_000),
+    "ray_samples": (2, 512),
+    "seed": (0, 2**32 - 1),
+}
+_BOOL_FIELDS = ("use_surface_term", "use_depth_term", "use_mask_term", "use_latent_term")
+
+
+def _invalid(message: str, reason: str, field: str) -> InvalidArgumentError:
+    return InvalidArgumentError(message, reason=reason, metadata={"field": field})
+
+
+# ---------------------------------------------------------------- request: proto -> domain
+
+
+def points_from_proto(message, field: str = "points") -> np.ndarray:
+    """(N, 3) float64 world points; rejects wrong dtype/shape, too few and non-finite points."""
+    points = arrays.ndarray_from_proto(
+        message, field, dtypes=("float32", "float64"), ndim=2, last_dim=3
+    )
+    if len(points) < MIN_POINTS:
+        raise _invalid(
+            f"{field}: {len(points)} points given, at least {MIN_POINTS} are needed",
+            "TOO_FEW_POINTS",
+            field,
+        )
+    if not np.all(np.isfinite(points)):
+        bad = int(np.count_nonzero(~np.all(np.isfinite(points), axis=1)))
+        raise _invalid(f"{field}: {bad} points contain NaN or Inf", "NON_FINITE", field)
+    return points.astype(np.float64)
+
+
+def _depth_from_proto(view, field: str) -> np.ndarray:
+    depth = arrays.image_from_proto(view.depth, f"{field}.depth")
+    if depth.ndim != 2:
+        raise _invalid(
+            f"{field}.depth: must be single channel, got shape {depth.shape}",
+            "BAD_SHAPE",
+            f"{field}.depth",
+        )
+    if depth.dtype == np.uint16:
+        scale = view.depth_scale
+        if not (math.isfinite(scale) and scale > 0):
+            raise _invalid(
+                f"{field}.depth_scale: must be > 0 for uint16 depth (1000 = mm), got {scale}",
+                "BAD_DEPTH",
+                f"{field}.depth_scale",
+            )
+        return (depth.astype(np.float32) / np.float32(scale)).astype(np.float32)
+    if depth.dtype == np.float32:
+        # Float depth is metres already; depth_scale is ignored.
+        if not np.all(np.isfinite(depth)):
+            raise _invalid(
+                f"{field}.depth: float depth contains NaN or Inf (use 0 for no measurement)",
+                "NON_FINITE",
+                f"{field}.depth",
+            )
+        if np.any(depth < 0):
+            raise _invalid(f"{field}.depth: negative depth values", "BAD_DEPTH", f"{field}.depth")
+        return depth
+    raise _invalid(
+        f"{field}.depth: dtype {depth.dtype} not accepted (uint16 x depth_scale, or float32 m)",
+        "BAD_DTYPE",
+        f"{field}.depth",
+    )
+
+
+def _mask_from_proto(view, field: str) -> np.ndarray:
+    mask = arrays.image_from_proto(view.mask, f"{field}.mask")
+    if mask.ndim != 2:
+        raise _invalid(
+            f"{field}.mask: must be single channel, got shape {mask.shape}",
+            "BAD_SHAPE",
+            f"{field}.mask",
+        )
+    if mask.dtype not in (np.uint8, np.uint16):
+        raise _invalid(
+            f"{field}.mask: dtype {mask.dtype} not accepted (uint8 or uint16)",
+            "BAD_DTYPE",
+            f"{field}.mask",
+        )
+    return mask != view.instance_id if view.instance_id == 0 else mask == view.instance_id
+
+
+def view_from_proto(view, field: str) -> ViewObservation:
+    """One validated view: rigid pose, valid intrinsics matching the images, a non-empty mask."""
+    if not view.HasField("intrinsics"):
+        raise _invalid(f"{field}.intrinsics: missing", "BAD_INTRINSICS", f"{field}.intrinsics")
+    K = arrays.intrinsics_from_proto(view.intrinsics, f"{field}.intrinsics")
+    T_world_camera = arrays.se3_from_proto(view.t_world_camera, f"{field}.t_world_camera")
+    depth_m = _depth_from_proto(view, field)
+    mask = _mask_from_proto(view, field)
+    if mask.shape != depth_m.shape:
+        raise _invalid(
+            f"{field}: mask is {mask.shape[1]}x{mask.shape[0]} but depth is "
+            f"{depth_m.shape[1]}x{depth_m.shape[0]} (W x H); they must be the same crop",
+            "SIZE_MISMATCH",
+            f"{field}.mask",
+        )
+    height, width = depth_m.shape
+    if (view.intrinsics.width, view.intrinsics.height) != (width, height):
+        raise _invalid(
+            f"{field}.intrinsics: says {view.intrinsics.width}x{view.intrinsics.height} but the "
+            f"images are {width}x{height}",
+            "SIZE_MISMATCH",
+            f"{field}.intrinsics",
+        )
+    if not mask.any():
+        raise _invalid(
+            f"{field}.mask: no pixel belongs to the fruit"
+            + (f" (instance_id {view.instance_id})" if view.instance_id else ""),
+            "EMPTY_MASK",
+            f"{field}.mask",
+        )
+    return ViewObservation(K=K, T_world_camera=T_world_camera, depth_m=depth_m, mask=mask)
+
+
+def params_from_proto(message) -> CompletionParams:
+    """The defaults with the request's overrides applied, each range-checked."""
+    params = CompletionParams()
+    for name, (low, high, low_inclusive) in _FLOAT_RANGES.items():
+        if not message.HasField(name):
+            continue
+        value = getattr(message, name)
+        below = value < low if low_inclusive else value <= low
+        if not math.isfinite(value) or below or value > high:
+            bound = "[" if low_inclusive else "("
+            raise _invalid(
+                f"parameters.{name}: {value} outside {bound}{low}, {high}]",
+                "BAD_PARAMETER",
+                f"parameters.{name}",
+            )
+        setattr(params, name, float(value))
+    for name, (low, high) in _INT_RANGES.items():
+        if not message.HasField(name):
+            continue
+        value = getattr(message, name)
+        if not low <= value <= high:
+            raise _invalid(
+                f"parameters.{name}: {value} outside [{low}, {high}]",
+                "BAD_PARAMETER",
+                f"parameters.{name}",
+            )
+        setattr(params, name, int(value))
+    for name in _BOOL_FIELDS:
+        if message.HasField(name):
+            setattr(params, name, bool(getattr(message, name)))
+    return params
+
+
+def input_from_request(request) -> CompletionInput:
+    """Validates a CompleteRequest and returns the CompletionInput it describes."""
+    species = request.species.strip()
+    if not species:
+        raise _invalid(
+            "species: must name a species (e.g. sweet_pepper)", "MISSING_SPECIES", "species"
+        )
+    if not request.HasField("points"):
+        raise _invalid(f"points: missing (N x 3, N >= {MIN_POINTS})", "TOO_FEW_POINTS", "points")
+    points = points_from_proto(request.points)
+    if len(request.views) > MAX_VIEWS:
+        raise _invalid(
+            f"views: {len(request.views)} given, at most {MAX_VIEWS} accepted",
+            "TOO_MANY_VIEWS",
+            "views",
+        )
+    views = [view_from_proto(view, f"views[{i}]") for i, view in enumerate(request.views)]
+    params = params_from_proto(request.parameters)
+    uses_views = views and (params.use_depth_term or params.use_mask_term)
+    if not params.use_surface_term and not uses_views:
+        raise _invalid(
+            "parameters: the surface term is off and no view feeds a rendering term, "
+            "so nothing constrains the fit",
+            "NOTHING_TO_FIT",
+            "parameters",
+        )
+    return CompletionInput(species=species, points_world=points, views=views, params=params)
+
+
+# ---------------------------------------------------------------- request: domain -> proto
+
+
+def view_to_proto(view: ViewObservation, encoding: str = "png") -> completer_pb2.View:
+    """A View message: depth as uint16 millimetres and the mask as 8-bit 0/255, PNG by default."""
+    depth_m = np.nan_to_num(np.asarray(view.depth_m, dtype=np.float64), nan=0.0, posinf=0.0)
+    depth_mm = np.clip(np.round(depth_m * DEPTH_SCALE_MM), 0, np.iinfo(np.uint16).max)
+    mask = np.asarray(view.mask, dtype=bool).astype(np.uint8) * np.uint8(255)
+    height, width = depth_mm.shape
+    return completer_pb2.View(
+        intrinsics=arrays.intrinsics_to_proto(view.K, width, height),
+        t_world_camera=arrays.se3_to_proto(view.T_world_camera),
+        depth=arrays.image_to_proto(depth_mm.astype(np.uint16), encoding),
+        depth_scale=DEPTH_SCALE_MM,
+        mask=arrays.image_to_proto(mask, encoding),
+        instance_id=0,
+    )
+
+
+def params_to_proto(params: CompletionParams) -> completer_pb2.CompletionParameters:
+    """Only the values that differ from the defaults, so the server's defaults keep applying."""
+    defaults = CompletionParams()
+    message = completer_pb2.CompletionParameters()
+    for name in (*_FLOAT_RANGES, *_INT_RANGES, *_BOOL_FIELDS):
+        value = getattr(params, name)
+        if value is not None and value != getattr(defaults, name):
+            setattr(message, name, value)
+    return message
+
+
+def request_from_input(
+    inp: CompletionInput, *, include_ply: bool = False, request_id: str = ""
+) -> completer_pb2.CompleteRequest:
+    return completer_pb2.CompleteRequest(
+        species=inp.species,
+        points=arrays.ndarray_to_proto(np.asarray(inp.points_world, dtype=np.float32)),
+        views=[view_to_proto(view) for view in inp.views],
+        parameters=params_to_proto(inp.params),
+        include_ply=include_ply,
+        request_id=request_id,
+    )
+
+
+# ---------------------------------------------------------------- response
+
+
+def mesh_ply_bytes(vertices: np.ndarray, faces: np.ndarray) -> bytes:
+    """Binary little-endian PLY of a triangle mesh."""
+    import trimesh
+
+    mesh = trimesh.Trimesh(np.asarray(vertices), np.asarray(faces), process=False)
+    buffer = io.BytesIO()
+    buffer.write(trimesh.exchange.ply.export_ply(mesh, encoding="binary"))
+    return buffer.getvalue()
+
+
+def response_from_result(
+    result: CompletionResult, *, request_id: str = "", include_ply: bool = False
+) -> completer_pb2.CompleteResponse:
+    ply = mesh_ply_bytes(result.vertices_world, result.faces) if include_ply else b""
+    timings = result.timings
+    return completer_pb2.CompleteResponse(
+        request_id=request_id,
+        species=result.species,
+        t_world_object=arrays.sim3_to_proto(result.T_world_object),
+        scale=float(result.scale),
+        latent=np.asarray(result.latent, dtype=np.float32).tolist(),
+        mesh=arrays.mesh_to_proto(result.vertices_world, result.faces, ply),
+        status=_STATUS_TO_PROTO[result.status],
+        status_message=result.status_message,
+        iterations=int(result.iterations),
+        converged=bool(result.converged),
+        term_costs={name: float(cost) for name, cost in result.term_costs.items()},
+        cost_history=[float(cost) for cost in result.cost_history],
+        timings=completer_pb2.Timings(
+            total_s=timings.get("total_s", 0.0),
+            initialise_s=timings.get("initialise_s", 0.0),
+            optimise_s=timings.get("optimise_s", 0.0),
+            mesh_s=timings.get("mesh_s", 0.0),
+        ),
+    )
+
+
+def result_from_response(response: completer_pb2.CompleteResponse) -> CompletionResult:
+    vertices, faces = arrays.mesh_from_proto(response.mesh, "mesh")
+    timings = response.timings
+    return CompletionResult(
+        species=response.species,
+        T_world_object=arrays.sim3_from_proto(response.t_world_object, "t_world_object"),
+        scale=response.scale,
+        latent=np.asarray(response.latent, dtype=np.float32),
+        vertices_world=vertices.astype(np.float32),
+        faces=faces.astype(np.int32),
+        status=_STATUS_FROM_PROTO.get(response.status, CompletionStatus.MAX_ITERATIONS),
+        status_message=response.status_message,
+        iterations=response.iterations,
+        converged=response.converged,
+        term_costs=dict(response.term_costs),
+        cost_history=list(response.cost_history),
+        timings={
+            "total_s": timings.total_s,
+            "initialise_s": timings.initialise_s,
+            "optimise_s": timings.optimise_s,
+            "mesh_s": timings.mesh_s,
+        },
+    )
