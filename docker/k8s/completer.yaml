@@ -1,0 +1,44 @@
+# Completer workers: stateless, scaled freely. The headless Service gives clients (the mapper)
+# one DNS A record per ready pod; they balance with gRPC round_robin over dns:///.
+apiVersion: apps/v1
+kind: Deployment
+metadata:
+  name: fruitmap-completer
+spec:
+  replicas: 3
+  selector:
+    matchLabels: {app: fruitmap-completer}
+  template:
+    metadata:
+      labels: {app: fruitmap-completer}
+    spec:
+      terminationGracePeriodSeconds: 30
+      containers:
+        - name: completer
+          image: fruitmap:0.1.0
+          args: ["serve", "completer", "--port", "50051"]
+          env:
+            - {name: FRUITMAP_COMPLETER_MAX_CONCURRENT_REQUESTS, value: "2"}
+            - {name: FRUITMAP_COMPLETER_TORCH_THREADS, value: "2"}
+            - {name: FRUITMAP_COMPLETER_GRACE_S, value: "20"}
+          ports: [{containerPort: 50051, name: grpc}]
+          resources:
+            requests: {cpu: "2", memory: 2Gi}
+            limits: {cpu: "2", memory: 4Gi}
+          # Kubernetes' built-in gRPC probe speaks grpc.health.v1: ready only once priors are loaded.
+          readinessProbe:
+            grpc: {port: 50051}
+            periodSeconds: 5
+          livenessProbe:
+            grpc: {port: 50051}
+            initialDelaySeconds: 30
+            periodSeconds: 20
+---
+apiVersion: v1
+kind: Service
+metadata:
+  name: fruitmap-completer
+spec:
+  clusterIP: None
+  selector: {app: fruitmap-completer}
+  ports: [{port: 50051, name: grpc}]

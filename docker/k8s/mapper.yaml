@@ -1,0 +1,39 @@
+# The mapper is stateful (sessions, submaps, the completion queue): one replica per volume.
+apiVersion: apps/v1
+kind: StatefulSet
+metadata:
+  name: fruitmap-mapper
+spec:
+  serviceName: fruitmap-mapper
+  replicas: 1
+  selector:
+    matchLabels: {app: fruitmap-mapper}
+  template:
+    metadata:
+      labels: {app: fruitmap-mapper}
+    spec:
+      terminationGracePeriodSeconds: 60
+      containers:
+        - name: mapper
+          image: fruitmap:0.1.0
+          args: ["serve", "mapper", "--port", "50052",
+                 "--completer", "dns:///fruitmap-completer:50051",
+                 "--checkpoint-dir", "/var/lib/fruitmap"]
+          ports: [{containerPort: 50052, name: grpc}]
+          readinessProbe:
+            grpc: {port: 50052}
+          volumeMounts:
+            - {name: state, mountPath: /var/lib/fruitmap}
+  volumeClaimTemplates:
+    - metadata: {name: state}
+      spec:
+        accessModes: [ReadWriteOnce]
+        resources: {requests: {storage: 10Gi}}
+---
+apiVersion: v1
+kind: Service
+metadata:
+  name: fruitmap-mapper
+spec:
+  selector: {app: fruitmap-mapper}
+  ports: [{port: 50052, name: grpc}]
