@@ -14,6 +14,7 @@ import sys
 
 COMMAND_MODULES = [
     "fruitmap.cli.serve",
+    "fruitmap.cli.complete",
 ]
 
 

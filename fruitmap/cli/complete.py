@@ -1,0 +1,181 @@
+"""`fruitmap complete`: complete one fruit from its points (and views), in-process or remotely.
+
+Writes DIR/mesh.ply (world frame, metres) and DIR/result.json (design brief Sec. 2): species,
+T_world_object (4x4 row-major Sim(3), rotation block = scale x R), scale, latent, iterations,
+converged, time_s, plus status, status_message, term_costs, cost_history, timings, the number of
+points and views, and `server` / `device`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def register(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "complete",
+        help="complete one fruit's shape and 7-DoF pose",
+        description="Fit the species' shape prior and a Sim(3) pose to one fruit's points "
+        "(and, with --views, the depth and masks of the frames that saw it).",
+    )
+    parser.add_argument("--points", required=True, help="PLY of the fruit's points (world, m)")
+    parser.add_argument("--views", metavar="SEQ", help="sequence folder with the fruit's frames")
+    parser.add_argument(
+        "--instance", type=int, help="instance id of the fruit in SEQ's masks (with --views)"
+    )
+    parser.add_argument("--species", required=True, help="e.g. sweet_pepper or strawberry")
+    parser.add_argument("--out", required=True, help="output folder (mesh.ply, result.json)")
+    parser.add_argument("--server", help="completer HOST:PORT[,HOST:PORT...]; default in-process")
+    parser.add_argument("--device", default="cpu", help="torch device in-process: cpu or cuda")
+    parser.add_argument("--torch-threads", type=int, default=2, help="in-process torch threads")
+    parser.add_argument("--prior", help="prior file to use in-process instead of the shipped one")
+    parser.add_argument("--max-views", type=int, default=5, help="views kept (largest masks)")
+    parser.add_argument(
+        "--groundtruth-ids",
+        action="store_true",
+        help="--instance is a TRUE fruit id, mapped to per-frame labels by SEQ's ground truth",
+    )
+    parser.add_argument("--max-iterations", type=int, help="LM iteration cap (default 50)")
+    parser.add_argument("--mesh-resolution-m", type=float, help="marching-cubes step (m)")
+    for term in ("surface", "depth", "mask", "latent"):
+        parser.add_argument(
+            f"--no-{term}-term",
+            action="store_true",
+            help=f"switch the {term} term off (ablation)",
+        )
+    parser.add_argument("--timeout-s", type=float, default=120.0, help="remote call deadline")
+    parser.set_defaults(func=run)
+
+
+def read_points(path: str | Path) -> np.ndarray:
+    """(N, 3) float64 points of a PLY (a point cloud, or a mesh's vertices)."""
+    import trimesh
+
+    from fruitmap.errors import InvalidArgumentError, NotFoundError
+
+    path = Path(path)
+    if not path.is_file():
+        raise NotFoundError(f"points file {path} does not exist", reason="FILE_NOT_FOUND")
+    try:
+        geometry = trimesh.load(path, process=False)
+    except Exception as error:
+        raise InvalidArgumentError(
+            f"{path}: not a readable PLY ({error})", reason="BAD_PLY"
+        ) from None
+    vertices = getattr(geometry, "vertices", None)
+    if vertices is None:
+        raise InvalidArgumentError(f"{path}: holds no points", reason="BAD_PLY")
+    return np.asarray(vertices, dtype=np.float64).reshape(-1, 3)
+
+
+def _params(args):
+    from fruitmap.completer.types import CompletionParams
+
+    params = CompletionParams()
+    if args.max_iterations is not None:
+        params.max_iterations = args.max_iterations
+    if args.mesh_resolution_m is not None:
+        params.mesh_resolution_m = args.mesh_resolution_m
+    for term in ("surface", "depth", "mask", "latent"):
+        if getattr(args, f"no_{term}_term"):
+            setattr(params, f"use_{term}_term", False)
+    return params
+
+
+def build_input(args):
+    """The CompletionInput of the command line, validated like a gRPC request."""
+    from fruitmap.completer.request_codec import input_from_request, request_from_input
+    from fruitmap.completer.types import CompletionInput
+    from fruitmap.errors import InvalidArgumentError
+    from fruitmap.view_crops import views_from_sequence
+
+    views = []
+    if args.views:
+        if args.instance is None:
+            raise InvalidArgumentError("--views needs --instance ID", reason="BAD_ARG")
+        views = views_from_sequence(
+            args.views,
+            args.instance,
+            max_views=args.max_views,
+            use_groundtruth_ids=args.groundtruth_ids,
+        )
+    inp = CompletionInput(
+        species=args.species,
+        points_world=read_points(args.points),
+        views=views,
+        params=_params(args),
+    )
+    # Through the wire format and back: the same checks, and the same millimetre depth, as a
+    # server would apply, so in-process and remote completions see identical inputs.
+    return input_from_request(request_from_input(inp))
+
+
+def _complete_in_process(inp, args):
+    import torch
+
+    from fruitmap.completer.pipeline import complete
+    from fruitmap.priors.prior import load_prior
+
+    torch.set_num_threads(args.torch_threads)
+    prior = load_prior(args.prior or inp.species, device=args.device)
+    if prior.species != inp.species:
+        from fruitmap.errors import InvalidArgumentError
+
+        raise InvalidArgumentError(
+            f"--prior is a {prior.species} prior but --species is {inp.species}",
+            reason="SPECIES_MISMATCH",
+        )
+    return complete(inp, prior, device=args.device)
+
+
+def _complete_remote(inp, args):
+    from fruitmap.clients.completer_client import CompleterClient
+
+    with CompleterClient(args.server, timeout_s=args.timeout_s) as client:
+        return client.complete(inp)
+
+
+def result_json(result, *, time_s: float, server: str | None, device: str, inp) -> dict:
+    """The result.json document of one completion."""
+    return {
+        "species": result.species,
+        "T_world_object": np.asarray(result.T_world_object, dtype=float).tolist(),
+        "scale": float(result.scale),
+        "latent": np.asarray(result.latent, dtype=float).tolist(),
+        "iterations": int(result.iterations),
+        "converged": bool(result.converged),
+        "time_s": float(time_s),
+        "status": result.status.value,
+        "status_message": result.status_message,
+        "term_costs": {k: float(v) for k, v in result.term_costs.items()},
+        "cost_history": [float(c) for c in result.cost_history],
+        "timings": {k: float(v) for k, v in result.timings.items()},
+        "points": len(inp.points_world),
+        "views": len(inp.views),
+        "server": server,
+        "device": None if server else device,
+    }
+
+
+def run(args: argparse.Namespace) -> int:
+    from fruitmap.completer.request_codec import mesh_ply_bytes
+
+    inp = build_input(args)
+    start = time.perf_counter()
+    result = _complete_remote(inp, args) if args.server else _complete_in_process(inp, args)
+    time_s = time.perf_counter() - start
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "mesh.ply").write_bytes(mesh_ply_bytes(result.vertices_world, result.faces))
+    document = result_json(result, time_s=time_s, server=args.server, device=args.device, inp=inp)
+    (out / "result.json").write_text(json.dumps(document, indent=2) + "\n")
+    print(
+        f"{result.species}: scale {result.scale:.3f}, {result.iterations} iterations, "
+        f"{result.status.value}, {time_s:.2f} s -> {out / 'mesh.ply'}, {out / 'result.json'}"
+    )
+    return 0
