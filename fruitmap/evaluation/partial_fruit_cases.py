@@ -1,0 +1,263 @@
+"""A fixed, seeded set of partially seen fruits: the completer's benchmark cases.
+
+Each case is one fruit as the completer meets it after mapping:
+- the true shape is `generate_fruit(species, seed)` with a seed from SCENE_SEEDS (never a
+  training shape), at a random pose tilted 0-45 degrees from upright with any yaw, scale 1;
+- 0-6 leaves (flat ellipses 1-3 fruit radii in front of it) and a background plane (the next
+  row) behind it; leaves and camera arc are re-drawn until the visibility is near a per-case
+  target spread over 30-90 %;
+- 5 views from a robot-like horizontal arc (40-160 degrees wide) 0.4-0.7 m away (0.25-0.45 m
+  for strawberry), a 640 x 480 pinhole camera aimed near the fruit, depth by ray casting
+  (Open3D RaycastingScene) with RealSense-like noise (sigma = 0.5 mm + 1.5 mm x z^2 [m],
+  1 % dropouts, mm quantisation by the wire format) and segmenter-like masks (each view's
+  mask eroded or dilated by one pixel at random, so dilated masks pick up leaf and background
+  depth);
+- "mapper-like" points: the masked pixels of all views back-projected with their noisy depth
+  and averaged per 3 mm voxel, as a 3 mm fruit TSDF would return them.
+
+`visibility` is the fraction of 4000 surface samples that at least one view sees unoccluded.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import trimesh
+
+from fruitmap.completer.types import CompletionInput, ViewObservation
+from fruitmap.species import SCENE_SEEDS
+
+IMAGE_WIDTH, IMAGE_HEIGHT, FOCAL_PX = 640, 480, 610.0
+VIEWS = 5
+VOXEL_M = 0.003
+# Offset into SCENE_SEEDS, so these fruits differ from the synthetic rows' fruits.
+SEED_OFFSET = 50_000
+CAMERA_DISTANCE_M = {"sweet_pepper": (0.40, 0.70), "strawberry": (0.25, 0.45)}
+VISIBILITY_RANGE = (0.30, 0.90)
+_FRUIT, _LEAF, _BACKGROUND = 0, 1, 2
+
+
+@dataclass
+class PartialFruitCase:
+    name: str
+    species: str
+    seed: int
+    T_world_object: np.ndarray  # true pose (scale 1)
+    mesh_world: trimesh.Trimesh  # true complete shape, world frame
+    inp: CompletionInput
+    visibility: float
+
+
+def _look_at(eye: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """T_world_camera of an OpenCV camera at `eye` looking at `target`, world z up."""
+    z = (target - eye) / np.linalg.norm(target - eye)
+    x = np.cross(z, [0.0, 0.0, 1.0])
+    x /= np.linalg.norm(x)
+    T = np.eye(4)
+    T[:3, :3] = np.column_stack([x, np.cross(z, x), z])
+    T[:3, 3] = eye
+    return T
+
+
+def _random_rotation(rng: np.random.Generator, max_tilt_deg: float) -> np.ndarray:
+    from scipy.spatial.transform import Rotation
+
+    yaw = rng.uniform(0.0, 2.0 * np.pi)
+    tilt = np.radians(rng.uniform(0.0, max_tilt_deg))
+    axis_angle = rng.uniform(0.0, 2.0 * np.pi)
+    axis = np.array([np.cos(axis_angle), np.sin(axis_angle), 0.0])
+    return (Rotation.from_rotvec(tilt * axis) * Rotation.from_rotvec([0.0, 0.0, yaw])).as_matrix()
+
+
+def _ellipse(centre, normal, a: float, b: float, segments: int = 24):
+    normal = normal / np.linalg.norm(normal)
+    u = np.cross(normal, [0.0, 0.0, 1.0])
+    u = u / np.linalg.norm(u) if np.linalg.norm(u) > 1e-6 else np.array([1.0, 0.0, 0.0])
+    v = np.cross(normal, u)
+    angles = np.linspace(0.0, 2.0 * np.pi, segments, endpoint=False)
+    rim = centre + a * np.cos(angles)[:, None] * u + b * np.sin(angles)[:, None] * v
+    vertices = np.vstack([centre, rim])
+    faces = np.array([[0, 1 + i, 1 + (i + 1) % segments] for i in range(segments)])
+    return vertices, faces
+
+
+def _leaves(rng, centre, towards_camera, radius_m, count):
+    meshes = []
+    side = np.cross(towards_camera, [0.0, 0.0, 1.0])
+    side /= np.linalg.norm(side)
+    for _ in range(count):
+        position = (
+            centre
+            + rng.uniform(1.0, 3.0) * radius_m * towards_camera
+            + rng.uniform(-1.6, 1.6) * radius_m * side
+            + rng.uniform(-1.6, 1.6) * radius_m * np.array([0.0, 0.0, 1.0])
+        )
+        normal = towards_camera + rng.normal(0.0, 0.5, 3)
+        a = rng.uniform(0.6, 1.4) * radius_m
+        meshes.append(_ellipse(position, normal, a, a * rng.uniform(0.4, 0.7)))
+    return meshes
+
+
+def _scene(fruit: trimesh.Trimesh, leaves, background):
+    import open3d as o3d
+
+    scene = o3d.t.geometry.RaycastingScene()
+    for vertices, faces in [(fruit.vertices, fruit.faces), *[leaf for leaf in leaves], background]:
+        scene.add_triangles(
+            o3d.core.Tensor(np.asarray(vertices, np.float32)),
+            o3d.core.Tensor(np.asarray(faces, np.uint32)),
+        )
+    return scene
+
+
+def _cast(scene, origins: np.ndarray, directions: np.ndarray):
+    import open3d as o3d
+
+    rays = np.hstack([origins, directions]).astype(np.float32)
+    hits = scene.cast_rays(o3d.core.Tensor(rays))
+    t = hits["t_hit"].numpy()
+    geometry = hits["geometry_ids"].numpy().astype(np.int64)
+    # Geometry ids: 0 fruit, 1..L leaves, L+1 background.
+    return t, geometry
+
+
+def _visibility(scene, samples: np.ndarray, eyes: list[np.ndarray]) -> float:
+    seen = np.zeros(len(samples), dtype=bool)
+    for eye in eyes:
+        directions = samples - eye
+        distance = np.linalg.norm(directions, axis=1)
+        t, geometry = _cast(
+            scene, np.broadcast_to(eye, samples.shape), directions / distance[:, None]
+        )
+        seen |= (geometry == _FRUIT) & (np.abs(t - distance) < 1.5e-3)
+    return float(seen.mean())
+
+
+def _render(scene, T_world_camera: np.ndarray, K: np.ndarray, n_leaves: int):
+    """(depth_m (H,W) float32, label (H,W): 0 none, 1 fruit, 2 other) by ray casting."""
+    u, v = np.meshgrid(np.arange(IMAGE_WIDTH) + 0.5, np.arange(IMAGE_HEIGHT) + 0.5)
+    rays_camera = np.stack(
+        [(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], np.ones_like(u)], axis=-1
+    ).reshape(-1, 3)
+    # Unnormalised directions with unit z in the camera: t_hit is then the depth along the axis.
+    directions = rays_camera @ T_world_camera[:3, :3].T
+    origins = np.broadcast_to(T_world_camera[:3, 3], directions.shape)
+    t, geometry = _cast(scene, origins, directions)
+    hit = np.isfinite(t)
+    depth = np.where(hit, t, 0.0).astype(np.float32).reshape(IMAGE_HEIGHT, IMAGE_WIDTH)
+    label = np.where(geometry == _FRUIT, 1, np.where(hit, 2, 0))
+    return depth, label.reshape(IMAGE_HEIGHT, IMAGE_WIDTH)
+
+
+def _sensor_noise(rng, depth_m: np.ndarray) -> np.ndarray:
+    sigma = 0.0005 + 0.0015 * depth_m**2
+    noisy = depth_m + rng.normal(0.0, 1.0, depth_m.shape) * sigma
+    noisy[rng.random(depth_m.shape) < 0.01] = 0.0
+    return np.where(depth_m > 0, noisy, 0.0).astype(np.float32)
+
+
+def _segmenter_mask(rng, fruit: np.ndarray) -> np.ndarray:
+    import cv2
+
+    kernel = np.ones((3, 3), np.uint8)
+    choice = rng.integers(3)
+    image = fruit.astype(np.uint8)
+    if choice == 1:
+        image = cv2.erode(image, kernel)
+    elif choice == 2:
+        image = cv2.dilate(image, kernel)
+    return image.astype(bool)
+
+
+def _voxel_mean(points: np.ndarray, voxel_m: float) -> np.ndarray:
+    keys = np.floor(points / voxel_m).astype(np.int64)
+    _, inverse, counts = np.unique(keys, axis=0, return_inverse=True, return_counts=True)
+    sums = np.zeros((len(counts), 3))
+    np.add.at(sums, inverse.reshape(-1), points)
+    return sums / counts[:, None]
+
+
+def _back_project(view: ViewObservation) -> np.ndarray:
+    v, u = np.nonzero(view.mask & (view.depth_m > 0))
+    z = view.depth_m[v, u].astype(np.float64)
+    K = view.K
+    camera = np.stack(
+        [(u + 0.5 - K[0, 2]) / K[0, 0] * z, (v + 0.5 - K[1, 2]) / K[1, 1] * z, z], axis=1
+    )
+    return camera @ view.T_world_camera[:3, :3].T + view.T_world_camera[:3, 3]
+
+
+def _camera_arc(rng, species: str, centre: np.ndarray):
+    """A robot in the aisle (y < 0) passing the fruit: VIEWS eyes on a horizontal arc."""
+    distance_m = rng.uniform(*CAMERA_DISTANCE_M[species])
+    span = np.radians(rng.uniform(40.0, 160.0))
+    azimuths = -np.pi / 2 + rng.uniform(-0.3, 0.3) + np.linspace(-span / 2, span / 2, VIEWS)
+    height = rng.uniform(-0.1, 0.15)
+    eyes = [
+        centre + distance_m * np.array([np.cos(a), np.sin(a), height]) / np.hypot(1.0, height)
+        for a in azimuths
+    ]
+    towards_camera = np.mean(eyes, axis=0) - centre
+    return eyes, towards_camera / np.linalg.norm(towards_camera)
+
+
+def make_case(species: str, index: int, count: int) -> PartialFruitCase:
+    """Case `index` of a set of `count`: its visibility target is spread over 30-90 %."""
+    from fruitmap.evaluation.metrics import sample_surface
+    from fruitmap.shapes.procedural import generate_fruit
+    from fruitmap.view_crops import crop_view
+
+    seed = SCENE_SEEDS.start + SEED_OFFSET + index
+    rng = np.random.default_rng(seed)
+    fruit_object = generate_fruit(species, seed)
+    radius_m = float(np.linalg.norm(fruit_object.vertices, axis=1).max())
+    T_world_object = np.eye(4)
+    T_world_object[:3, :3] = _random_rotation(rng, 45.0)
+    T_world_object[:3, 3] = [rng.uniform(-0.2, 0.2), 0.0, rng.uniform(0.8, 1.6)]
+    fruit = fruit_object.copy()
+    fruit.apply_transform(T_world_object)
+    centre = T_world_object[:3, 3]
+
+    samples = sample_surface(fruit, 4000, rng)
+    target = VISIBILITY_RANGE[0] + (VISIBILITY_RANGE[1] - VISIBILITY_RANGE[0]) * (
+        (index + 0.5) / count
+    )
+    best = None
+    for _attempt in range(60):
+        eyes, towards_camera = _camera_arc(rng, species, centre)
+        background = _ellipse(centre - 0.5 * towards_camera, towards_camera, 2.0, 2.0, 8)
+        leaves = _leaves(rng, centre, towards_camera, radius_m, int(rng.integers(0, 7)))
+        visibility = _visibility(_scene(fruit, leaves, background), samples, eyes)
+        if best is None or abs(visibility - target) < abs(best[3] - target):
+            best = (eyes, background, leaves, visibility)
+        if abs(visibility - target) < 0.04:
+            break
+    eyes, background, leaves, visibility = best
+    scene = _scene(fruit, leaves, background)
+
+    K = np.array([[FOCAL_PX, 0.0, IMAGE_WIDTH / 2], [0.0, FOCAL_PX, IMAGE_HEIGHT / 2], [0, 0, 1.0]])
+    views = []
+    for eye in eyes:
+        aim = centre + rng.normal(0.0, 0.3 * radius_m, 3)
+        T_world_camera = _look_at(eye, aim)
+        depth, label = _render(scene, T_world_camera, K, len(leaves))
+        mask = _segmenter_mask(rng, label == 1)
+        if mask.sum() < 50:
+            continue  # hidden behind a leaf in this view: a mapper would not list it
+        views.append(crop_view(K, T_world_camera, _sensor_noise(rng, depth), mask))
+    points = _voxel_mean(np.vstack([_back_project(view) for view in views]), VOXEL_M)
+    return PartialFruitCase(
+        name=f"{species}-{index:02d}",
+        species=species,
+        seed=seed,
+        T_world_object=T_world_object,
+        mesh_world=fruit,
+        inp=CompletionInput(species=species, points_world=points, views=views),
+        visibility=visibility,
+    )
+
+
+def partial_fruit_cases(species: str, count: int = 20) -> list[PartialFruitCase]:
+    """The benchmark's fixed cases of `species` (the same for the same `count`)."""
+    return [make_case(species, index, count) for index in range(count)]
