@@ -1,0 +1,61 @@
+"""One batched call of the shape prior's decoder: SDF values and their per-point Jacobians.
+
+The decoder's `sdf_and_jacobians(points (N,3), latent (C,))` returns the SDF and its
+derivatives w.r.t. each point and the latent in one backward pass (rows are independent, so a
+single vector-Jacobian product gives every per-point gradient). This module only moves arrays
+between numpy (float64, the solver's bookkeeping) and the decoder's torch dtype and device.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+import numpy as np
+
+
+class SdfDecoder(Protocol):
+    def sdf_and_jacobians(self, points: Any, latent: Any) -> tuple[Any, Any, Any]: ...
+
+
+@dataclass
+class SdfSamples:
+    """SDF values (N,) in object units and their gradients w.r.t. point (N,3) and latent (N,C)."""
+
+    sdf: np.ndarray
+    grad_point: np.ndarray
+    grad_latent: np.ndarray
+
+
+def _decoder_tensor_kind(decoder: Any) -> tuple[Any, Any]:
+    import torch
+
+    for tensor in list(decoder.parameters()) + list(decoder.buffers()):
+        return tensor.dtype, tensor.device
+    return torch.float32, torch.device("cpu")
+
+
+def _to_numpy(value: Any) -> np.ndarray:
+    if hasattr(value, "detach"):
+        value = value.detach().cpu().numpy()
+    return np.asarray(value, dtype=np.float64)
+
+
+def evaluate_sdf(decoder: Any, points_object: np.ndarray, latent: np.ndarray) -> SdfSamples:
+    """SDF and Jacobians of `decoder` at object-frame points for one latent code."""
+    latent = np.asarray(latent, dtype=np.float64)
+    n = len(points_object)
+    if n == 0:
+        return SdfSamples(np.zeros(0), np.zeros((0, 3)), np.zeros((0, latent.shape[0])))
+    if hasattr(decoder, "parameters"):
+        import torch
+
+        dtype, device = _decoder_tensor_kind(decoder)
+        points_t = torch.as_tensor(np.asarray(points_object), dtype=dtype, device=device)
+        latent_t = torch.as_tensor(latent, dtype=dtype, device=device)
+        sdf, grad_point, grad_latent = decoder.sdf_and_jacobians(points_t, latent_t)
+    else:
+        sdf, grad_point, grad_latent = decoder.sdf_and_jacobians(points_object, latent)
+    return SdfSamples(
+        _to_numpy(sdf).reshape(n), _to_numpy(grad_point).reshape(n, 3), _to_numpy(grad_latent)
+    )
