@@ -1,0 +1,20 @@
+"""`fruitmap bench ...`: the benchmarks, one sub-command module each, registered below.
+
+Each module in BENCH_MODULES exposes `register(subparsers)` adding its parser under `bench`
+(with `set_defaults(func=...)`), like the top-level COMMAND_MODULES.
+"""
+
+from __future__ import annotations
+
+import importlib
+
+BENCH_MODULES = [
+    "fruitmap.cli.bench_completer",
+]
+
+
+def register(subparsers) -> None:
+    bench = subparsers.add_parser("bench", help="run a benchmark (numbers for docs/benchmarks.md)")
+    which = bench.add_subparsers(dest="bench", metavar="BENCH", required=True)
+    for name in BENCH_MODULES:
+        importlib.import_module(name).register(which)

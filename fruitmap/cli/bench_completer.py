@@ -1,0 +1,311 @@
+"""`fruitmap bench completer`: speed and accuracy of the completer on fixed partial fruits.
+
+For each species, the fixed cases of fruitmap.evaluation.partial_fruit_cases are completed with
+the full default method and with the paper's ablations (Table IV) side by side: points only (no
+rendering terms), and each term removed in turn. The full method also runs through a real local
+gRPC server (127.0.0.1, port 0), right after its in-process run on the same case, so the round
+trip is compared pairwise on the same machine load. Metrics are those of fruitmap.evaluation
+.metrics against the true mesh and pose. Writes OUT/completer.json (every case) and
+OUT/completer.md (the summary table).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import time
+from datetime import UTC, datetime
+from pathlib import Path
+
+import numpy as np
+
+# name -> CompletionParams overrides; the paper's Table IV rows plus the full method.
+VARIANTS: dict[str, dict[str, bool]] = {
+    "full": {},
+    "points_only": {"use_depth_term": False, "use_mask_term": False},
+    "no_depth": {"use_depth_term": False},
+    "no_mask": {"use_mask_term": False},
+    "no_surface": {"use_surface_term": False},
+    "no_latent": {"use_latent_term": False},
+}
+GRPC_VARIANT = "full_grpc"
+
+
+def register(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "completer",
+        help="completer speed and accuracy on fixed synthetic partial fruits",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument(
+        "--species",
+        action="append",
+        help="species to run (repeatable; default sweet_pepper and strawberry)",
+    )
+    parser.add_argument("--count", type=int, default=20, help="cases per species (default 20)")
+    parser.add_argument("--threads", type=int, default=2, help="torch threads (default 2)")
+    parser.add_argument("--device", default="cpu", help="torch device: cpu or cuda")
+    parser.add_argument(
+        "--variants",
+        default=",".join(VARIANTS),
+        help=f"comma-separated subset of {', '.join(VARIANTS)} (default all)",
+    )
+    parser.add_argument("--no-grpc", action="store_true", help="skip the gRPC round trip")
+    parser.add_argument(
+        "--prior", action="append", default=[], help="prior file to use for its species"
+    )
+    parser.add_argument("--out", default="bench_out/completer", help="output folder")
+    parser.set_defaults(func=run)
+
+
+def _priors(species: list[str], files: list[str], device: str) -> dict:
+    from fruitmap.priors.prior import load_prior
+
+    priors = {}
+    for path in files:
+        prior = load_prior(path, device=device)
+        priors[prior.species] = prior
+    for name in species:
+        if name not in priors:
+            priors[name] = load_prior(name, device=device)
+    return priors
+
+
+def _scores(case, result) -> dict:
+    from fruitmap.evaluation.metrics import (
+        rotation_error_deg,
+        shape_metrics,
+        translation_error_mm,
+    )
+
+    if len(result.faces) == 0:
+        return {"error": "empty mesh"}
+    shape = shape_metrics((result.vertices_world, result.faces), case.mesh_world)
+    return {
+        "chamfer_mm": shape["chamfer_mm"],
+        "fscore": shape["fscore"],
+        "precision": shape["precision"],
+        "recall": shape["recall"],
+        "rotation_error_deg": rotation_error_deg(result.T_world_object, case.T_world_object),
+        "translation_error_mm": translation_error_mm(result.T_world_object, case.T_world_object),
+        "scale": float(result.scale),
+        "iterations": int(result.iterations),
+        "status": result.status.value,
+    }
+
+
+def _run_one(case, overrides: dict, run) -> tuple[dict, object | None]:
+    """One completion of `case` with `overrides`; the row and the result (None on failure)."""
+    import dataclasses
+
+    from fruitmap.errors import FruitmapError
+
+    params = dataclasses.replace(case.inp.params, **overrides)
+    inp = dataclasses.replace(case.inp, params=params)
+    start = time.perf_counter()
+    try:
+        result = run(inp)
+    except FruitmapError as error:
+        return {"time_s": time.perf_counter() - start, "error": f"{error.reason}: {error}"}, None
+    time_s = time.perf_counter() - start
+    return {"time_s": time_s, **_scores(case, result)}, result
+
+
+def _mean(values) -> float:
+    values = [v for v in values if v is not None and np.isfinite(v)]
+    return float(np.mean(values)) if values else float("nan")
+
+
+def _median(values) -> float:
+    values = [v for v in values if v is not None and np.isfinite(v)]
+    return float(np.median(values)) if values else float("nan")
+
+
+def summarise(rows: list[dict]) -> dict:
+    """Per species and variant: median time, mean (and median) accuracy, failures."""
+    summary: dict = {}
+    for species in dict.fromkeys(row["species"] for row in rows):
+        summary[species] = {}
+        for variant in dict.fromkeys(row["variant"] for row in rows):
+            group = [r for r in rows if r["species"] == species and r["variant"] == variant]
+            if not group:
+                continue
+            ok = [r for r in group if "error" not in r]
+            entry = {
+                "cases": len(group),
+                "failed": len(group) - len(ok),
+                "median_time_s": _median([r["time_s"] for r in ok]),
+            }
+            for key in ("chamfer_mm", "fscore", "rotation_error_deg", "translation_error_mm"):
+                entry[f"mean_{key}"] = _mean([r.get(key) for r in ok])
+                entry[f"median_{key}"] = _median([r.get(key) for r in ok])
+            summary[species][variant] = entry
+    return summary
+
+
+def _grpc_overhead(rows: list[dict]) -> dict:
+    """Pairwise gRPC / in-process time ratio of the full method, per species."""
+    overhead = {}
+    for species in dict.fromkeys(row["species"] for row in rows):
+        local = {r["case"]: r for r in rows if r["species"] == species and r["variant"] == "full"}
+        remote = [r for r in rows if r["species"] == species and r["variant"] == GRPC_VARIANT]
+        ratios = [
+            r["time_s"] / local[r["case"]]["time_s"]
+            for r in remote
+            if "error" not in r and r["case"] in local and "error" not in local[r["case"]]
+        ]
+        if ratios:
+            overhead[species] = {
+                "median_ratio": float(np.median(ratios)),
+                "max_pose_difference": max(r.get("pose_difference", 0.0) for r in remote),
+            }
+    return overhead
+
+
+def markdown_table(summary: dict, overhead: dict) -> str:
+    lines = [
+        "| species | variant | median time / fruit (s) | chamfer (mm) | F-score@5mm (%) "
+        "| E_rot (deg) | E_tran (mm) | failed |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for species, variants in summary.items():
+        for variant, e in variants.items():
+            lines.append(
+                f"| {species} | {variant} | {e['median_time_s']:.3f} "
+                f"| {e['mean_chamfer_mm']:.2f} ({e['median_chamfer_mm']:.2f}) "
+                f"| {100 * e['mean_fscore']:.1f} ({100 * e['median_fscore']:.1f}) "
+                f"| {e['mean_rotation_error_deg']:.1f} ({e['median_rotation_error_deg']:.1f}) "
+                f"| {e['mean_translation_error_mm']:.1f} "
+                f"({e['median_translation_error_mm']:.1f}) | {e['failed']}/{e['cases']} |"
+            )
+    lines.append("")
+    lines.append("Accuracy columns: mean (median) over the cases; time: median.")
+    for species, o in overhead.items():
+        lines.append(
+            f"- {species}: gRPC round trip / in-process time, median over cases: "
+            f"{o['median_ratio']:.3f} (max |T_grpc - T_in_process| = "
+            f"{o['max_pose_difference']:.2g})"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def run(args: argparse.Namespace) -> int:
+    import torch
+
+    from fruitmap.clients.completer_client import CompleterClient
+    from fruitmap.completer.pipeline import complete
+    from fruitmap.completer.prior_store import PriorStore
+    from fruitmap.completer.server import build_completer_server
+    from fruitmap.config import CompleterSettings
+    from fruitmap.errors import InvalidArgumentError
+    from fruitmap.evaluation.partial_fruit_cases import partial_fruit_cases
+
+    species = args.species or ["sweet_pepper", "strawberry"]
+    variants = [v.strip() for v in args.variants.split(",") if v.strip()]
+    unknown = [v for v in variants if v not in VARIANTS]
+    if unknown or args.count < 1:
+        raise InvalidArgumentError(
+            f"unknown variants {unknown} or --count < 1 (variants: {', '.join(VARIANTS)})",
+            reason="BAD_ARG",
+        )
+    torch.set_num_threads(args.threads)
+    priors = _priors(species, args.prior, args.device)
+    server = client = None
+    if not args.no_grpc and "full" in variants:
+        settings = CompleterSettings(
+            host="127.0.0.1",
+            port=0,
+            device=args.device,
+            torch_threads=args.threads,
+            max_concurrent_requests=1,
+            grace_s=0.0,
+        )
+        server, _ = build_completer_server(settings, PriorStore(priors))
+        client = CompleterClient(f"127.0.0.1:{server.port}", timeout_s=600.0)
+
+    rows: list[dict] = []
+    started = time.perf_counter()
+    try:
+        for name in species:
+            prior = priors[name]
+
+            def local(inp, prior=prior):
+                return complete(inp, prior, device=args.device)
+
+            generated = time.perf_counter()
+            cases = partial_fruit_cases(name, args.count)
+            print(f"{name}: {len(cases)} cases in {time.perf_counter() - generated:.1f} s")
+            for case in cases:
+                base = {
+                    "species": name,
+                    "case": case.name,
+                    "seed": case.seed,
+                    "visibility": case.visibility,
+                    "points": len(case.inp.points_world),
+                    "views": len(case.inp.views),
+                }
+                for variant in variants:
+                    row, result = _run_one(case, VARIANTS[variant], local)
+                    rows.append({**base, "variant": variant, **row})
+                    if variant == "full" and client is not None:
+                        remote_row, remote = _run_one(case, {}, client.complete)
+                        if result is not None and remote is not None:
+                            remote_row["pose_difference"] = float(
+                                np.abs(remote.T_world_object - result.T_world_object).max()
+                            )
+                        rows.append({**base, "variant": GRPC_VARIANT, **remote_row})
+                done = [r for r in rows if r["case"] == case.name]
+                print(
+                    f"  {case.name} visibility {case.visibility:.2f}: "
+                    + ", ".join(
+                        f"{r['variant']} {r.get('chamfer_mm', float('nan')):.2f} mm "
+                        f"{r['time_s']:.2f} s"
+                        for r in done
+                    ),
+                    flush=True,
+                )
+    finally:
+        if client is not None:
+            client.close()
+        if server is not None:
+            server.stop(0)
+
+    summary = summarise(rows)
+    overhead = _grpc_overhead(rows)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    document = {
+        "command": "fruitmap bench completer " + _argv_text(args),
+        "date_utc": datetime.now(UTC).strftime("%Y-%m-%d %H:%M"),
+        "machine": f"{platform.machine()} {platform.processor() or ''}".strip(),
+        "torch_threads": args.threads,
+        "device": args.device,
+        "duration_s": time.perf_counter() - started,
+        "visibility_range": [
+            min(r["visibility"] for r in rows),
+            max(r["visibility"] for r in rows),
+        ],
+        "summary": summary,
+        "grpc_overhead": overhead,
+        "cases": rows,
+    }
+    (out / "completer.json").write_text(json.dumps(document, indent=2) + "\n")
+    table = markdown_table(summary, overhead)
+    (out / "completer.md").write_text(table)
+    print(table)
+    print(f"wrote {out / 'completer.json'} and {out / 'completer.md'}")
+    return 0
+
+
+def _argv_text(args) -> str:
+    parts = [f"--count {args.count}", f"--threads {args.threads}"]
+    parts += [f"--species {s}" for s in args.species or []]
+    if args.device != "cpu":
+        parts.append(f"--device {args.device}")
+    if args.variants != ",".join(VARIANTS):
+        parts.append(f"--variants {args.variants}")
+    if args.no_grpc:
+        parts.append("--no-grpc")
+    return " ".join(parts)
