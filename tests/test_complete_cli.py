@@ -1,0 +1,132 @@
+"""`fruitmap complete`: mesh.ply and result.json of the contract, in-process and via --server."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import trimesh
+from completer_fixtures import (
+    SPECIES,
+    SPHERE_CENTRE,
+    sphere_input,
+    train_tiny_prior,
+    write_sphere_sequence,
+)
+
+from fruitmap.cli.main import main
+
+CONTRACT_KEYS = {
+    "species",
+    "T_world_object",
+    "scale",
+    "latent",
+    "iterations",
+    "converged",
+    "time_s",
+    "status",
+    "term_costs",
+    "timings",
+}
+FAST = ["--max-iterations", "3", "--mesh-resolution-m", "0.004"]
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory):
+    """(prior file, points PLY, sequence folder) of the test sphere, labelled 3 in frames 1-3."""
+    folder = tmp_path_factory.mktemp("cli")
+    prior = train_tiny_prior(folder / "strawberry.pt")
+    points = folder / "points.ply"
+    trimesh.PointCloud(sphere_input().points_world).export(points)
+    write_sphere_sequence(folder / "seq", [0, 3, 3, 3])
+    return folder / "strawberry.pt", points, folder / "seq", prior
+
+
+def _complete(files, out, *extra) -> int:
+    prior, points, _, _ = files
+    argv = ["complete", "--points", str(points), "--species", SPECIES, "--out", str(out)]
+    return main([*argv, "--prior", str(prior), *FAST, *extra])
+
+
+def _check_outputs(out) -> dict:
+    result = json.loads((out / "result.json").read_text())
+    assert set(result) >= CONTRACT_KEYS
+    assert result["species"] == SPECIES
+    T = np.array(result["T_world_object"])
+    assert T.shape == (4, 4)
+    assert np.cbrt(np.linalg.det(T[:3, :3])) == pytest.approx(result["scale"], rel=1e-6)
+    assert len(result["latent"]) == 32
+    assert isinstance(result["converged"], bool) and result["time_s"] > 0
+    mesh = trimesh.load(out / "mesh.ply", process=False)
+    assert len(mesh.faces) > 0
+    # World frame: the mesh sits at the fruit (1 m from the origin), around the fitted centre.
+    assert np.linalg.norm(mesh.vertices.mean(axis=0) - SPHERE_CENTRE) < 0.05
+    return result
+
+
+def test_complete_with_views_in_process(files, tmp_path):
+    _, _, seq, _ = files
+    assert _complete(files, tmp_path, "--views", str(seq), "--instance", "3") == 0
+    result = _check_outputs(tmp_path)
+    assert result["views"] == 3 and result["server"] is None and result["device"] == "cpu"
+    assert result["iterations"] <= 3
+
+
+def test_complete_points_only(files, tmp_path):
+    assert _complete(files, tmp_path) == 0
+    assert _check_outputs(tmp_path)["views"] == 0
+
+
+def test_complete_through_a_server_matches_in_process(files, tmp_path):
+    from fruitmap.completer.prior_store import PriorStore
+    from fruitmap.completer.server import build_completer_server
+    from fruitmap.config import CompleterSettings
+
+    _, _, seq, prior = files
+    settings = CompleterSettings(host="127.0.0.1", port=0, grace_s=0.0)
+    server, _ = build_completer_server(settings, PriorStore({SPECIES: prior}))
+    try:
+        address = f"127.0.0.1:{server.port}"
+        views = ["--views", str(seq), "--instance", "3"]
+        assert _complete(files, tmp_path / "remote", *views, "--server", address) == 0
+    finally:
+        server.stop(0)
+    assert _complete(files, tmp_path / "local", *views) == 0
+    remote = _check_outputs(tmp_path / "remote")
+    local = _check_outputs(tmp_path / "local")
+    assert remote["server"] == address
+    np.testing.assert_allclose(remote["T_world_object"], local["T_world_object"], atol=1e-5)
+    assert remote["iterations"] == local["iterations"]
+
+
+@pytest.mark.parametrize(
+    ("extra", "reason"),
+    [
+        (["--views", "SEQ"], "BAD_ARG"),  # --views without --instance
+        (["--views", "SEQ", "--instance", "9"], "INSTANCE_NOT_FOUND"),
+        (["--views", "/nonexistent/seq", "--instance", "3"], "SEQUENCE_NOT_FOUND"),
+        (["--max-iterations", "0"], "BAD_PARAMETER"),
+    ],
+)
+def test_complete_user_errors_exit_1_with_reason(files, tmp_path, capsys, extra, reason):
+    _, _, seq, _ = files
+    extra = [str(seq) if value == "SEQ" else value for value in extra]
+    assert _complete(files, tmp_path, *extra) == 1
+    assert f"[{reason}]" in capsys.readouterr().err
+    assert not (tmp_path / "result.json").exists()
+
+
+def test_complete_too_few_points(files, tmp_path, capsys):
+    prior, _, _, _ = files
+    points = tmp_path / "few.ply"
+    trimesh.PointCloud(sphere_input().points_world[:10]).export(points)
+    argv = ["complete", "--points", str(points), "--species", SPECIES, "--out", str(tmp_path)]
+    assert main([*argv, "--prior", str(prior)]) == 1
+    assert "[TOO_FEW_POINTS]" in capsys.readouterr().err
+
+
+def test_complete_missing_points_file(files, tmp_path, capsys):
+    argv = ["complete", "--points", str(tmp_path / "no.ply"), "--species", SPECIES]
+    assert main([*argv, "--out", str(tmp_path)]) == 1
+    assert "[FILE_NOT_FOUND]" in capsys.readouterr().err
