@@ -1,0 +1,32 @@
+"""The project's one pixel convention: project and back-project are inverses."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from fruitmap.geometry.camera import back_project, pixel_directions, project, voxel_downsample
+
+K = np.array([[600.0, 0, 320.0], [0, 610.0, 240.0], [0, 0, 1]])
+
+
+def test_principal_point_pixel_looks_along_the_optical_axis():
+    np.testing.assert_allclose(pixel_directions(K, 320, 240), [0, 0, 1])
+
+
+def test_back_projected_pixels_project_back_to_their_centres():
+    T_world_camera = np.eye(4)
+    T_world_camera[:3, 3] = [0.1, -0.2, 0.3]
+    depth = np.zeros((480, 640), np.float32)
+    depth[100:110, 200:205] = 0.7
+    points = back_project(K, T_world_camera, depth)
+    uv, z = project(K, np.linalg.inv(T_world_camera), points)
+    v, u = np.nonzero(depth)
+    np.testing.assert_allclose(uv, np.stack([u, v], axis=1), atol=1e-9)
+    np.testing.assert_allclose(z, 0.7, atol=1e-6)
+
+
+def test_voxel_downsample_keeps_one_mean_per_voxel():
+    points = np.array([[0.0001, 0, 0], [0.0019, 0, 0], [0.0101, 0, 0]])
+    out = voxel_downsample(points, 0.003)
+    assert len(out) == 2
+    np.testing.assert_allclose(sorted(out[:, 0]), [0.001, 0.0101])
