@@ -16,6 +16,8 @@ COMMAND_MODULES = [
     "fruitmap.cli.serve",
     "fruitmap.cli.complete",
     "fruitmap.cli.bench",
+    "fruitmap.cli.synth",
+    "fruitmap.cli.demo",
 ]
 
 
