@@ -197,6 +197,7 @@ def run(args: argparse.Namespace) -> int:
     from fruitmap.clients.completer_client import CompleterClient
     from fruitmap.completer.pipeline import complete
     from fruitmap.completer.prior_store import PriorStore
+    from fruitmap.completer.request_codec import input_from_request, request_from_input
     from fruitmap.completer.server import build_completer_server
     from fruitmap.config import CompleterSettings
     from fruitmap.errors import InvalidArgumentError
@@ -236,6 +237,10 @@ def run(args: argparse.Namespace) -> int:
 
             generated = time.perf_counter()
             cases = partial_fruit_cases(name, args.count)
+            for case in cases:
+                # What a client sends (float32 points, millimetre depth PNGs), so that the
+                # in-process and the gRPC runs complete exactly the same input.
+                case.inp = input_from_request(request_from_input(case.inp))
             print(f"{name}: {len(cases)} cases in {time.perf_counter() - generated:.1f} s")
             for case in cases:
                 base = {
