@@ -76,17 +76,19 @@ class CompleterServicer(completer_pb2_grpc.CompleterServiceServicer):
         from fruitmap.completer.request_codec import input_from_request, response_from_result
 
         token = self._acquire_slot()
+        completed = False
         try:
             stop_check = stop_check_for(context)
             inp = input_from_request(request)
             prior = self.prior_store.get(inp.species)
             stop_check()  # the deadline may have passed while the request was decoded
             result = complete(inp, prior, stop_check=stop_check, device=self.device)
+            completed = True
             return response_from_result(
                 result, request_id=request.request_id, include_ply=request.include_ply
             )
         finally:
-            self._release_slot(token)
+            self._release_slot(token, completed)
 
     def _acquire_slot(self) -> int:
         """Takes a slot without waiting, or raises RESOURCE_EXHAUSTED with a retry estimate."""
@@ -108,11 +110,12 @@ class CompleterServicer(completer_pb2_grpc.CompleterServiceServicer):
             self._started_at[self._next_token] = time.monotonic()
             return self._next_token
 
-    def _release_slot(self, token: int) -> None:
+    def _release_slot(self, token: int, completed: bool = False) -> None:
         with self._lock:
             duration_s = time.monotonic() - self._started_at.pop(token)
             self._active -= 1
-            self._typical_s += _TYPICAL_RATE * (duration_s - self._typical_s)
+            if completed:  # rejected or stopped requests say nothing about a fit's duration
+                self._typical_s += _TYPICAL_RATE * (duration_s - self._typical_s)
 
 
 _INITIAL_TYPICAL_S = 1.0
@@ -127,7 +130,8 @@ def stop_check_for(context) -> Callable[[], None]:
     that the loop polls between iterations; the deadline is read from `time_remaining()`.
     """
     terminated = threading.Event()
-    context.add_callback(terminated.set)
+    if not context.add_callback(terminated.set):
+        terminated.set()  # the call had already ended
 
     def stop_check() -> None:
         remaining_s = context.time_remaining()
