@@ -18,6 +18,7 @@ COMMAND_MODULES = [
     "fruitmap.cli.bench",
     "fruitmap.cli.synth",
     "fruitmap.cli.demo",
+    "fruitmap.cli.prior",
 ]
 
 

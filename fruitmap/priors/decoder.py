@@ -154,6 +154,26 @@ class SdfDecoder(nn.Module):
         )
 
     @torch.no_grad()
+    def sdf(self, points: Tensor, latent: Tensor) -> Tensor:
+        """SDF (N,) for one latent (C,), the fast path without Jacobians (meshing, rendering)."""
+        points, latent = self._check(points, latent, batched_latent=False)
+        folded = self._fold(latent)
+        sdf = points.new_empty(points.shape[0])
+        for start in range(0, points.shape[0], _CHUNK_ROWS):
+            stop = start + _CHUNK_ROWS
+            self._chunk(points[start:stop], folded, sdf[start:stop], None, None)
+        return sdf
+
+    def _fold(self, latent: Tensor) -> dict[int, Tensor]:
+        # The per-fruit constant W_z z + b, once, instead of multiplying z for every point.
+        folded = {}
+        for index in (0, self.skip_layer):
+            if index is not None:
+                _, _, W_z, b = self._split(index)
+                folded[index] = torch.addmv(b, W_z, latent)
+        return folded
+
+    @torch.no_grad()
     def sdf_and_jacobians(self, points: Tensor, latent: Tensor) -> tuple[Tensor, Tensor, Tensor]:
         """SDF (N,), dSDF/dpoint (N,3) and dSDF/dlatent (N,C) for one latent (C,), in one pass.
 
@@ -161,12 +181,7 @@ class SdfDecoder(nn.Module):
         over all points. Same dtype as the decoder's parameters (float32 or float64); no graph.
         """
         points, latent = self._check(points, latent, batched_latent=False)
-        # Fold the per-fruit constant W_z z + b once, instead of multiplying z for every point.
-        folded = {}
-        for index in (0, self.skip_layer):
-            if index is not None:
-                _, _, W_z, b = self._split(index)
-                folded[index] = torch.addmv(b, W_z, latent)
+        folded = self._fold(latent)
         n = points.shape[0]
         sdf = points.new_empty(n)
         d_x = points.new_empty(n, 3)
@@ -193,11 +208,16 @@ class SdfDecoder(nn.Module):
                 pre.addmm_(x, W_x.t())
             else:
                 pre = torch.addmm(layer.bias, h, layer.weight.t())
+            if d_x is None:
+                h = pre.clamp_min_(0.0)
+                continue
             off = pre <= 0
             h = pre.masked_fill_(off, 0.0)  # ReLU, keeping its mask for the backward pass
             inactive.append(off)
         t = torch.tanh(torch.addmv(self.output.bias, h, self.output.weight[0]))
         torch.mul(t, self.clamp_distance_m, out=sdf)
+        if d_x is None or d_z is None:
+            return
 
         # Backward: g = dSDF / d(pre-activation of the current layer), (rows, H).
         d_out = (1.0 - t * t).mul_(self.clamp_distance_m / self.radius_bound_m)

@@ -1,0 +1,253 @@
+"""`fruitmap prior train | list | eval`: train, list and evaluate DeepSDF shape priors."""
+
+from __future__ import annotations
+
+import argparse
+import fnmatch
+import json
+from pathlib import Path
+
+from fruitmap.errors import InvalidArgumentError, NotFoundError
+
+SCAN_SUFFIXES = (".ply", ".obj", ".stl", ".off")
+
+
+def register(subparsers) -> None:
+    prior = subparsers.add_parser("prior", help="train, list and evaluate shape priors")
+    which = prior.add_subparsers(dest="prior_command", metavar="ACTION", required=True)
+
+    train = which.add_parser(
+        "train",
+        help="train a DeepSDF prior on procedural shapes or a folder of meshes",
+        description="Auto-decoder training (latent 32, clamped L1, code regularisation).",
+    )
+    train.add_argument("--species", required=True, help="species name stored in the prior")
+    source = train.add_mutually_exclusive_group(required=True)
+    source.add_argument("--procedural", metavar="SPECIES", help="train on procedural shapes")
+    source.add_argument("--meshes", metavar="DIR", help="train on the scans/meshes in DIR")
+    train.add_argument("--count", type=int, help="number of procedural shapes (seeds 0..N-1)")
+    train.add_argument("--seed-start", type=int, default=0, help="first procedural seed")
+    _add_mesh_filters(train)
+    train.add_argument("--out", required=True, help="prior file to write (.pt)")
+    train.add_argument("--epochs", type=int, help="epochs (default: TrainingConfig)")
+    train.add_argument("--shapes-per-batch", type=int)
+    train.add_argument("--points-per-shape", type=int)
+    train.add_argument("--width", type=int, help="hidden width (default 128)")
+    train.add_argument("--layers", type=int, help="hidden layers (default 4)")
+    train.add_argument("--skip", type=int, help="skip-connection layer (default none)")
+    train.add_argument("--radius-bound", type=float, help="metres; default from the species")
+    train.add_argument("--clamp", type=float, help="metres; default from the species")
+    train.add_argument("--seed", type=int, default=0)
+    train.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
+    train.add_argument("--device", default="cpu")
+    train.add_argument("--no-progress", action="store_true")
+    train.set_defaults(func=run_train)
+
+    listing = which.add_parser("list", help="the shipped priors and their metadata")
+    listing.add_argument("--json", action="store_true", help="machine-readable output")
+    listing.set_defaults(func=run_list)
+
+    evaluate = which.add_parser(
+        "eval",
+        help="latent-only fit at known pose to held-out shapes: chamfer and F-score@5mm",
+    )
+    evaluate.add_argument("prior", help="shipped species name or prior file")
+    evaluate.add_argument("--count", type=int, default=20, help="held-out procedural shapes")
+    evaluate.add_argument("--seed-offset", type=int, default=0, help="offset into HELD_OUT_SEEDS")
+    evaluate.add_argument("--meshes", metavar="DIR", help="fit these meshes instead (scans)")
+    _add_mesh_filters(evaluate)
+    evaluate.add_argument(
+        "--surface-only", action="store_true", help="fit to surface points only (no SDF samples)"
+    )
+    evaluate.add_argument("--threads", type=int, default=2)
+    evaluate.add_argument("--json", dest="json_out", help="write the full result as JSON here")
+    evaluate.add_argument("--markdown", help="write the table as Markdown here")
+    evaluate.set_defaults(func=run_eval)
+
+
+def _add_mesh_filters(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--include", action="append", help="glob on file names (repeatable)")
+    parser.add_argument("--exclude", action="append", help="glob on file names (repeatable)")
+    parser.add_argument("--units", default="auto", help="scan units (auto, m, mm, ...)")
+    parser.add_argument("--up-axis", help="scan axis to the peduncle (default: automatic)")
+
+
+def _mesh_files(args) -> list[Path]:
+    folder = Path(args.meshes)
+    if not folder.is_dir():
+        raise NotFoundError(f"mesh folder {folder}: no such folder", reason="MESHES_NOT_FOUND")
+    paths = sorted(p for p in folder.iterdir() if p.suffix.lower() in SCAN_SUFFIXES)
+    if args.include:
+        paths = [p for p in paths if any(fnmatch.fnmatch(p.name, g) for g in args.include)]
+    if args.exclude:
+        paths = [p for p in paths if not any(fnmatch.fnmatch(p.name, g) for g in args.exclude)]
+    if not paths:
+        raise InvalidArgumentError(
+            f"no meshes ({', '.join(SCAN_SUFFIXES)}) left in {folder} after the filters",
+            reason="NO_TRAINING_SHAPES",
+        )
+    return paths
+
+
+def _load_meshes(args) -> tuple[list, str]:
+    from fruitmap.shapes.scan_import import import_scan
+
+    paths = _mesh_files(args)
+    meshes = [import_scan(p, units=args.units, up_axis=args.up_axis) for p in paths]
+    return meshes, f"meshes from {Path(args.meshes).name}/: " + ", ".join(p.name for p in paths)
+
+
+def run_train(args) -> int:
+    import torch
+
+    from fruitmap.priors.train import TrainingConfig, train_prior
+
+    torch.set_num_threads(args.threads)
+    if args.procedural:
+        from fruitmap.shapes import generate_fruit
+
+        if not args.count or args.count < 1:
+            raise InvalidArgumentError("--procedural needs --count N >= 1", reason="BAD_ARG")
+        seeds = range(args.seed_start, args.seed_start + args.count)
+        meshes = [generate_fruit(args.procedural, seed) for seed in seeds]
+        source = f"procedural {args.procedural} seeds {seeds[0]}..{seeds[-1]}"
+    else:
+        meshes, source = _load_meshes(args)
+    overrides = {
+        "epochs": args.epochs,
+        "shapes_per_batch": args.shapes_per_batch,
+        "points_per_shape": args.points_per_shape,
+    }
+    config = TrainingConfig(seed=args.seed, **{k: v for k, v in overrides.items() if v})
+    architecture = {
+        k: v
+        for k, v in {"hidden_width": args.width, "hidden_layers": args.layers}.items()
+        if v is not None
+    }
+    if args.skip is not None:
+        architecture["skip_layer"] = args.skip
+    prior = train_prior(
+        args.species,
+        meshes,
+        source=source,
+        config=config,
+        architecture=architecture,
+        device=args.device,
+        progress=not args.no_progress,
+        radius_bound_m=args.radius_bound,
+        clamp_distance_m=args.clamp,
+    )
+    path = prior.save(args.out)
+    t = prior.training
+    print(
+        f"wrote {path} ({path.stat().st_size / 1024:.0f} KiB): {t['shapes']} shapes, "
+        f"{t['epochs']} epochs, final L1 {t['final_l1_mm']:.3f} mm, {t['duration_s']:.0f} s"
+    )
+    return 0
+
+
+def _describe(name: str, path: Path) -> dict:
+    from fruitmap.priors.prior import ShapePrior
+
+    prior = ShapePrior.load(path)
+    t = prior.training
+    return {
+        "name": name,
+        "file": str(path),
+        "size_kib": round(path.stat().st_size / 1024, 1),
+        "species": prior.species,
+        "format_version": prior.format_version,
+        "architecture": prior.architecture,
+        "parameters": prior.decoder.parameter_count(),
+        "latent_size": prior.latent_size,
+        "clamp_distance_m": prior.clamp_distance_m,
+        "radius_bound_m": prior.radius_bound_m,
+        "training": {k: v for k, v in t.items() if k not in ("loss_history", "config")},
+    }
+
+
+def run_list(args) -> int:
+    from fruitmap.priors.prior import shipped_priors
+
+    rows = [_describe(name, path) for name, path in shipped_priors().items()]
+    if args.json:
+        print(json.dumps(rows, indent=2))
+        return 0
+    for row in rows:
+        a, t = row["architecture"], row["training"]
+        skip = a["skip_layer"] if a["skip_layer"] is not None else "none"
+        size = f"{row['size_kib']} KiB"
+        print(f"{row['name']}  ({row['file']}, {size}, format v{row['format_version']})")
+        print(
+            f"  decoder {a['hidden_layers']}x{a['hidden_width']} skip {skip}, "
+            f"{row['parameters']} parameters, latent {row['latent_size']}, "
+            f"clamp {row['clamp_distance_m']} m, radius bound {row['radius_bound_m']} m"
+        )
+        print(
+            f"  trained on {t.get('shapes')} shapes ({t.get('source')}), "
+            f"{t.get('samples_per_shape')} samples/shape, {t.get('epochs')} epochs, "
+            f"seed {t.get('seed')}, final L1 {t.get('final_l1_mm', float('nan')):.3f} mm, "
+            f"{t.get('duration_s', float('nan')):.0f} s"
+        )
+    return 0
+
+
+def _markdown(result: dict) -> str:
+    lines = [
+        f"Prior `{result['prior']}` ({result['species']}), {result['count']} shapes "
+        f"({result['what']}), fit input: {result['fit_input']}",
+        "",
+        "| shape | chamfer (mm) | precision | recall | F-score@5mm | LM iterations | fit (s) |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for row in result["shapes"]:
+        lines.append(
+            f"| {row['name']} | {row['chamfer_mm']:.3f} | {100 * row['precision']:.2f} % | "
+            f"{100 * row['recall']:.2f} % | {100 * row['fscore']:.2f} % | {row['iterations']} | "
+            f"{row['fit_s']:.2f} |"
+        )
+    m = result["mean"]
+    lines.append(
+        f"| **mean** | **{m['chamfer_mm']:.3f}** | {100 * m['precision']:.2f} % | "
+        f"{100 * m['recall']:.2f} % | **{100 * m['fscore']:.2f} %** | {m['iterations']:.1f} | "
+        f"{m['fit_s']:.2f} |"
+    )
+    return "\n".join(lines) + "\n"
+
+
+def run_eval(args) -> int:
+    import torch
+
+    from fruitmap.priors.evaluate import (
+        FitProtocol,
+        evaluate_held_out,
+        evaluate_meshes,
+    )
+    from fruitmap.priors.prior import load_prior
+
+    torch.set_num_threads(args.threads)
+    prior = load_prior(args.prior)
+    protocol = FitProtocol(surface_only=args.surface_only)
+    if args.meshes:
+        from fruitmap.shapes.scan_import import import_scan
+
+        paths = _mesh_files(args)
+        meshes = [import_scan(p, units=args.units, up_axis=args.up_axis) for p in paths]
+        result = evaluate_meshes(prior, meshes, [p.name for p in paths], protocol)
+        result["what"] = f"meshes from {args.meshes}"
+    else:
+        if args.count < 1:
+            raise InvalidArgumentError("--count must be >= 1", reason="BAD_ARG")
+        result = evaluate_held_out(prior, args.count, args.seed_offset, protocol)
+        result["what"] = f"procedural, held-out seeds {result['seeds']}"
+    result["prior"] = str(args.prior)
+    result["fit_input"] = protocol.describe()
+    table = _markdown(result)
+    print(table, end="")
+    if args.json_out:
+        Path(args.json_out).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json_out).write_text(json.dumps(result, indent=2))
+    if args.markdown:
+        Path(args.markdown).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.markdown).write_text(table)
+    return 0
