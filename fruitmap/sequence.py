@@ -246,6 +246,8 @@ class GroundTruthFruit:
     mesh_path: Path
     centre: np.ndarray
     visible_frames: list[int] = field(default_factory=list)
+    # True visible pixels in each of visible_frames (unoccluded, before the segmenter's errors).
+    visible_pixels: list[int] = field(default_factory=list)
 
     def load_mesh(self) -> Any:
         """The true mesh in the world frame (trimesh.Trimesh)."""
@@ -294,6 +296,7 @@ def _parse_fruit(entry: Any, path: Path, index: int) -> GroundTruthFruit:
             mesh_path=mesh_path,
             centre=np.asarray(entry.get("centre", T[:3, 3]), dtype=np.float64),
             visible_frames=[int(i) for i in entry.get("visible_frames", [])],
+            visible_pixels=[int(i) for i in entry.get("visible_pixels", [])],
         )
     except KeyError as error:
         raise _bad(path, f"fruit {index} lacks key {error.args[0]!r}") from None

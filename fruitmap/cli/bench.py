@@ -10,6 +10,7 @@ import importlib
 
 BENCH_MODULES = [
     "fruitmap.cli.bench_completer",
+    "fruitmap.cli.bench_synth",
     "fruitmap.cli.bench_decoder",
 ]
 
