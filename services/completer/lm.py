@@ -64,7 +64,11 @@ class LmProblem(Protocol):
 def huber_cost(residuals: np.ndarray, tau: np.ndarray) -> np.ndarray:
     """rho(r): r^2 inside |r| <= tau, 2 tau |r| - tau^2 outside (equal to r^2 at the seam)."""
     a = np.abs(residuals)
-    return np.where(a <= tau, residuals * residuals, 2.0 * tau * a - tau * tau)
+    tau = np.broadcast_to(tau, a.shape)
+    cost = residuals * residuals
+    outside = a > tau  # never true for tau = inf
+    cost[outside] = 2.0 * tau[outside] * a[outside] - tau[outside] ** 2
+    return cost
 
 
 def huber_weights(residuals: np.ndarray, tau: np.ndarray) -> np.ndarray:

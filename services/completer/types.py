@@ -45,6 +45,22 @@ class CompletionParams:
     use_depth_term: bool = True
     use_mask_term: bool = True
     use_latent_term: bool = True
+    # Added by the completer core (not in the paper's Sec. IV list):
+    # Huber thresholds of the reference implementation (surface 1 cm, depth 5 cm), applied from
+    # LM iteration `huber_start_iteration` on (reference: 2).
+    surface_huber_m: float = 0.01
+    depth_huber_m: float = 0.05
+    huber_start_iteration: int = 2
+    # Rotation hypotheses (upright + tilted ones), each fitted for a few points-only iterations;
+    # the best one starts the full optimisation. 1 = upright only.
+    rotation_hypotheses: int = 5
+    hypothesis_iterations: int = 3
+    hypothesis_tilt_deg: float = 30.0
+    # Pixels around the mask's bounding box where background pixels are drawn (reference: 20).
+    background_padding_px: int = 20
+    cluster_eps_m: float = 0.01
+    # LM stops when an accepted step lowers the cost by less than this fraction.
+    relative_decrease_tolerance: float = 1e-4
 
 
 class CompletionStatus(enum.Enum):

@@ -1,0 +1,199 @@
+"""Complete one fruit: initialise, fit shape and Sim(3) pose by LM, check, mesh.
+
+`complete` is the completer's single entry point (the gRPC servicer, the CLI and the benchmark
+call it). It trusts its input to be well formed (the request codec validates) and raises
+FittingError when the data cannot give a fit (e.g. no point cluster survives the clean-up).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from fruitmap.completer import lm, plausibility
+from fruitmap.completer.initialisation import (
+    initial_guess,
+    mean_shape_extent,
+    pose_at,
+    tilt_hypotheses,
+)
+from fruitmap.completer.problem import CompletionProblem
+from fruitmap.completer.regulariser import LatentBlock
+from fruitmap.completer.rendering import RenderBlock, sample_rays
+from fruitmap.completer.residual_block import FitState
+from fruitmap.completer.residuals_surface import SurfaceBlock
+from fruitmap.completer.types import (
+    CompletionInput,
+    CompletionParams,
+    CompletionResult,
+    CompletionStatus,
+    StopCheck,
+)
+from fruitmap.errors import FittingError
+from fruitmap.geometry import sim3
+from fruitmap.species import species_info
+
+
+def _decoder_on(prior, device: str):
+    import torch
+
+    decoder = prior.decoder
+    if next(decoder.parameters()).device != torch.device(device):
+        decoder.to(device)
+    return decoder
+
+
+def _surface_blocks(points: np.ndarray, params: CompletionParams, latent_size: int) -> list:
+    blocks: list = [
+        SurfaceBlock(points, weight=params.surface_weight, huber_m=params.surface_huber_m)
+    ]
+    if params.use_latent_term:
+        blocks.append(LatentBlock(latent_size, weight=params.latent_weight))
+    return blocks
+
+
+def _best_hypothesis(
+    decoder, guess, prior, points: np.ndarray, params: CompletionParams, stop_check
+) -> FitState:
+    """Fit each rotation hypothesis for a few points-only iterations; keep the lowest cost."""
+    scale, _, _ = sim3.split(guess.T_world_object)
+    mean = mean_shape_extent(prior)
+    centre = guess.T_world_object[:3, 3] + scale * mean.centre
+    start = FitState(sim3.inverse(guess.T_world_object), guess.latent.copy())
+    count = params.rotation_hypotheses
+    if count <= 1 or params.hypothesis_iterations <= 0:
+        return start
+    problem = CompletionProblem(decoder, _surface_blocks(points, params, prior.latent_size))
+    settings = lm.LmSettings(
+        initial_damping=params.damping,
+        max_iterations=params.hypothesis_iterations,
+        huber_start_iteration=0,
+    )
+    best, best_cost = start, np.inf
+    for R in tilt_hypotheses(guess.view_direction, count, params.hypothesis_tilt_deg):
+        state = FitState(sim3.inverse(pose_at(centre, scale, R, mean)), guess.latent.copy())
+        result = lm.solve(problem, state, settings, stop_check)
+        if result.cost < best_cost:
+            best, best_cost = result.state, result.cost
+    # Only the rotation is taken from the short fit; centre, scale and latent restart from the
+    # box-based guess so that the full fit starts from the same place for every hypothesis.
+    _, R_best, _ = sim3.split(sim3.inverse(best.T_object_world))
+    return FitState(sim3.inverse(pose_at(centre, scale, R_best, mean)), guess.latent.copy())
+
+
+def complete(
+    inp: CompletionInput,
+    prior,
+    *,
+    stop_check: StopCheck | None = None,
+    device: str = "cpu",
+) -> CompletionResult:
+    """Shape, Sim(3) pose and mesh of one fruit from its submap points and views."""
+    t_start = time.perf_counter()
+    params = inp.params
+    info = species_info(inp.species)
+    decoder = _decoder_on(prior, device)
+    rng = np.random.default_rng(params.seed)
+
+    # 1. Initialisation: cleaned points, box-based pose, mean latent, rotation hypotheses.
+    cameras = np.array([np.asarray(v.T_world_camera)[:3, 3] for v in inp.views]).reshape(-1, 3)
+    guess = initial_guess(
+        np.asarray(inp.points_world, dtype=np.float64),
+        cameras,
+        prior,
+        cluster_eps_m=params.cluster_eps_m,
+    )
+    points = guess.points_world
+    if len(points) > params.surface_points:
+        points = points[rng.choice(len(points), params.surface_points, replace=False)]
+    state = _best_hypothesis(decoder, guess, prior, points, params, stop_check)
+    t_initialised = time.perf_counter()
+
+    # 2. Joint optimisation of pose and latent (paper Sec. III-C).
+    blocks: list = []
+    if params.use_surface_term:
+        blocks.append(
+            SurfaceBlock(points, weight=params.surface_weight, huber_m=params.surface_huber_m)
+        )
+    render_block = None
+    if inp.views and (params.use_depth_term or params.use_mask_term):
+        rays = sample_rays(
+            inp.views,
+            foreground_pixels=params.foreground_pixels,
+            background_pixels=params.background_pixels,
+            padding_px=params.background_padding_px,
+            rng=rng,
+        )
+        if len(rays):
+            render_block = RenderBlock(
+                rays,
+                samples_per_ray=params.ray_samples,
+                radius_bound_m=prior.radius_bound_m,
+                clamp_distance_m=prior.clamp_distance_m,
+                surface_noise_m=params.surface_noise_m,
+                occlusion_threshold_m=params.occlusion_threshold_m,
+                depth_weight=params.depth_weight,
+                mask_weight=params.mask_weight,
+                depth_huber_m=params.depth_huber_m,
+                use_depth=params.use_depth_term,
+                use_mask=params.use_mask_term,
+            )
+            render_block.set_sampling(state)
+            blocks.append(render_block)
+    if params.use_latent_term:
+        blocks.append(LatentBlock(prior.latent_size, weight=params.latent_weight))
+    if not blocks:
+        raise FittingError("every loss term is switched off", reason="NO_TERMS")
+    problem = CompletionProblem(decoder, blocks)
+    settings = lm.LmSettings(
+        initial_damping=params.damping,
+        max_iterations=params.max_iterations,
+        huber_start_iteration=params.huber_start_iteration,
+        relative_decrease_tolerance=params.relative_decrease_tolerance,
+    )
+    fit = lm.solve(problem, state, settings, stop_check)
+    t_optimised = time.perf_counter()
+
+    # 3. Plausibility, then the mesh in the world frame.
+    T_world_object = sim3.inverse(fit.state.T_object_world)
+    scale, _, _ = sim3.split(T_world_object)
+    reasons = plausibility.check(T_world_object, plausibility.PlausibilityBounds())
+    from fruitmap.priors.meshing import mesh_from_latent
+
+    resolution = params.mesh_resolution_m or info.mesh_resolution_m
+    mesh = mesh_from_latent(prior, fit.state.latent, resolution)
+    vertices_world = sim3.act(T_world_object, np.asarray(mesh.vertices)).astype(np.float32)
+    t_end = time.perf_counter()
+
+    if reasons:
+        status = CompletionStatus.IMPLAUSIBLE
+    elif fit.status.converged:
+        status = CompletionStatus.CONVERGED
+    else:
+        status = CompletionStatus.MAX_ITERATIONS
+    message = f"LM {fit.status.value} after {fit.iterations} iterations"
+    if reasons:
+        message += "; implausible: " + "; ".join(reasons)
+    optimise_s = t_optimised - t_initialised
+    return CompletionResult(
+        species=inp.species,
+        T_world_object=T_world_object,
+        scale=float(scale),
+        latent=np.asarray(fit.state.latent, dtype=np.float64),
+        vertices_world=vertices_world,
+        faces=np.asarray(mesh.faces, dtype=np.int32),
+        status=status,
+        status_message=message,
+        iterations=fit.iterations,
+        converged=fit.status.converged,
+        term_costs=fit.term_costs,
+        cost_history=fit.cost_history,
+        timings={
+            "total_s": t_end - t_start,
+            "initialise_s": t_initialised - t_start,
+            "optimise_s": optimise_s,
+            "mesh_s": t_end - t_optimised,
+            "per_iteration_s": optimise_s / max(fit.iterations, 1),
+        },
+    )
