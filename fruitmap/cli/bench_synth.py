@@ -2,8 +2,10 @@
 
 Generates the same sequence (fixed seed) `--repeats` times into a temporary folder and reports
 the median over repeats of the frames per second of the frame loop (render, sensor model,
-segmenter model, PNG writing) and of the whole command including the scene layout, with the
-per-stage cost in ms per frame. Writes OUT/synth.json and OUT/synth.md.
+segmenter model, PNG writing), the CPU seconds per frame it used (all threads; on a shared
+machine this, not the wall time, says what a quiet one would do), the wall time of the whole
+command including the scene layout, and the load average. Writes OUT/synth.json and
+OUT/synth.md (per-stage times are in the JSON).
 """
 
 from __future__ import annotations
@@ -41,6 +43,14 @@ def _machine() -> str:
     return f"{platform.processor() or platform.machine()}, {os.cpu_count()} CPUs visible"
 
 
+def _load() -> str:
+    """1-minute load average: on a shared machine it says how much of the CPU the run had."""
+    try:
+        return f"{os.getloadavg()[0]:.1f}"
+    except OSError:
+        return "n/a"
+
+
 def run(args: argparse.Namespace) -> int:
     from fruitmap.errors import InvalidArgumentError
     from fruitmap.synth.pipeline import SynthConfig, generate_sequence
@@ -48,6 +58,7 @@ def run(args: argparse.Namespace) -> int:
     if args.repeats < 1:
         raise InvalidArgumentError("--repeats must be >= 1", reason="BAD_ARG")
     species_list = args.species or ["sweet_pepper", "strawberry"]
+    load_before = _load()
     results = []
     for species in species_list:
         runs = []
@@ -78,6 +89,7 @@ def run(args: argparse.Namespace) -> int:
         )
         print(
             f"{species}: {median['fps']:.1f} frames/s (frame loop), "
+            f"{median['frames_cpu'] / args.frames:.3f} CPU s/frame, "
             f"{args.frames / median['total_s']:.1f} frames/s overall, "
             f"{median['total_s']:.1f} s for {args.frames} frames"
         )
@@ -89,24 +101,24 @@ def run(args: argparse.Namespace) -> int:
         + f" --frames {args.frames} --fruits {args.fruits} --repeats {args.repeats}",
         "machine": _machine(),
         "date": datetime.now(UTC).isoformat(timespec="seconds"),
+        "load_before": load_before,
+        "load_after": _load(),
         "results": results,
     }
     (out / "synth.json").write_text(json.dumps(report, indent=2) + "\n")
     lines = [
-        f"`{report['command']}` on {report['machine']}, median of {args.repeats} runs, 640x480:",
+        f"`{report['command']}` on {report['machine']}, median of {args.repeats} runs, "
+        f"640x480, load average before / after: {report['load_before']} / {report['load_after']}:",
         "",
-        "| species | triangles | frames/s (frame loop) | frames/s (overall) | s per "
-        f"{args.frames} frames | scene s | render ms/frame | sensor ms/frame | segmenter "
-        "ms/frame | write ms/frame |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| species | triangles | frames/s (frame loop, wall) | CPU s per frame (all threads) | "
+        f"s for {args.frames} frames (overall, wall) | scene layout s |",
+        "|---|---|---|---|---|---|",
     ]
     for r in results:
         m, n = r["median"], r["frames"]
         lines.append(
-            f"| {r['species']} | {r['triangles']} | {m['fps']:.1f} | {n / m['total_s']:.1f} | "
-            f"{m['total_s']:.1f} | {m['scene']:.1f} | {1e3 * m['render'] / n:.0f} | "
-            f"{1e3 * m['sensor'] / n:.0f} | {1e3 * m['segment'] / n:.0f} | "
-            f"{1e3 * m['write'] / n:.0f} |"
+            f"| {r['species']} | {r['triangles']} | {m['fps']:.1f} | {m['frames_cpu'] / n:.3f} | "
+            f"{m['total_s']:.1f} | {m['scene']:.1f} |"
         )
     (out / "synth.md").write_text("\n".join(lines) + "\n")
     print(f"wrote {out / 'synth.json'} and {out / 'synth.md'}")

@@ -8,6 +8,7 @@ order, so a seed gives the same folder, byte for byte, on any run.
 from __future__ import annotations
 
 import time
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -63,8 +64,9 @@ class SynthResult:
 
     @property
     def frames_per_second(self) -> float:
-        per_frame = sum(v for k, v in self.timings_s.items() if k != "scene")
-        return self.n_frames / per_frame if per_frame > 0 else float("inf")
+        """Frames per second of the frame loop (render, sensor, segmenter, PNG writing)."""
+        loop = self.timings_s.get("frames", 0.0)
+        return self.n_frames / loop if loop > 0 else float("inf")
 
 
 def generate_sequence(config: SynthConfig) -> SynthResult:
@@ -73,7 +75,11 @@ def generate_sequence(config: SynthConfig) -> SynthResult:
     profile = row_profile(config.species)
     rng = np.random.default_rng(config.seed)
     camera = config.camera
-    timings = dict.fromkeys(("scene", "render", "sensor", "segment", "write"), 0.0)
+    # Wall-clock seconds: scene layout, the whole frame loop, ground truth at the end; and the
+    # time spent in each stage of the loop (stages overlap, so they add up to more than "frames").
+    timings = dict.fromkeys(
+        ("scene", "frames", "finish", "render", "sensor", "segment", "write"), 0.0
+    )
 
     # The pass first: how far the camera drives decides how long the fruiting part of the row is.
     start = time.perf_counter()
@@ -90,26 +96,43 @@ def generate_sequence(config: SynthConfig) -> SynthResult:
 
     visible: dict[int, list[tuple[int, int]]] = {}  # fruit id -> (frame, true visible pixels)
     frame_labels: list[dict[int, int | None]] = []
-    max_label = 0
-    for index, T_world_camera in enumerate(T_true):
+
+    def sensor_and_segmenter(index: int, frame: render.RenderedFrame) -> None:
+        # Runs on one worker thread, frames in order, so the Generator is drawn in a fixed order.
         tick = time.perf_counter()
-        frame = renderer.render(T_world_camera)
-        tock = time.perf_counter()
         depth = sensor.apply_depth_noise(frame.depth_m, rng, frame.cos_incidence)
         color = sensor.apply_color_noise(frame.color, rng)
-        tick2 = time.perf_counter()
+        tock = time.perf_counter()
         labels, label_to_fruit = segmenter.segment(frame.fruit_ids, frame.kinds, frame.depth_m, rng)
-        tock2 = time.perf_counter()
+        tick2 = time.perf_counter()
         writer.add_frame(index, color, depth, labels, frame.fruit_ids)
-        timings["render"] += tock - tick
-        timings["sensor"] += tick2 - tock
-        timings["segment"] += tock2 - tick2
-        timings["write"] += time.perf_counter() - tock2
         ids, counts = np.unique(frame.fruit_ids[frame.fruit_ids > 0], return_counts=True)
         for fruit_id, count in zip(ids.tolist(), counts.tolist(), strict=True):
             visible.setdefault(int(fruit_id), []).append((index, int(count)))
         frame_labels.append(label_to_fruit)
-        max_label = max([max_label, *label_to_fruit])
+        timings["sensor"] += tock - tick
+        timings["segment"] += tick2 - tock
+        timings["write"] += time.perf_counter() - tick2
+
+    # Two-stage pipeline: frame i+1 renders while frame i gets its sensor and segmenter errors
+    # (numpy and the ray caster release the GIL, so the two stages share the cores).
+    loop_start, loop_cpu_start = time.perf_counter(), time.process_time()
+    with ThreadPoolExecutor(max_workers=1) as post:
+        pending: Future | None = None
+        for index, T_world_camera in enumerate(T_true):
+            tick = time.perf_counter()
+            frame = renderer.render(T_world_camera)
+            timings["render"] += time.perf_counter() - tick
+            if pending is not None:
+                pending.result()  # at most one frame waits: bounded memory, errors surface here
+            pending = post.submit(sensor_and_segmenter, index, frame)
+        if pending is not None:
+            pending.result()
+    writer.wait()
+    timings["frames"] = time.perf_counter() - loop_start
+    # CPU seconds of all threads: unlike wall time, hardly changed by other load on the machine.
+    timings["frames_cpu"] = time.process_time() - loop_cpu_start
+    max_label = max((label for labels in frame_labels for label in labels), default=0)
 
     tick = time.perf_counter()
     metadata = {
@@ -135,5 +158,5 @@ def generate_sequence(config: SynthConfig) -> SynthResult:
         frame_labels,
         metadata,
     )
-    timings["write"] += time.perf_counter() - tick
+    timings["finish"] = time.perf_counter() - tick
     return SynthResult(config.out, config.n_frames, len(row.fruits), renderer.n_triangles, timings)

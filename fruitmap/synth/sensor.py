@@ -106,8 +106,11 @@ def apply_depth_noise(
 def apply_color_noise(
     color: np.ndarray, rng: np.random.Generator, sigma: float = 2.5
 ) -> np.ndarray:
-    """Sensor noise and a per-frame exposure wobble on an RGB8 image."""
-    exposure = rng.normal(1.0, 0.02)
-    noise = rng.standard_normal(color.shape, dtype=np.float32) * np.float32(sigma)
-    noisy = color.astype(np.float32) * np.float32(exposure) + noise
-    return np.clip(noisy + 0.5, 0, 255).astype(np.uint8)
+    """Sensor noise (Gaussian, `sigma` grey levels) and a per-frame exposure wobble on RGB8."""
+    exposure = np.float32(rng.normal(1.0, 0.02))
+    noise = rng.standard_normal(color.shape, dtype=np.float32)
+    noise *= np.float32(sigma)
+    noise += color
+    noise *= exposure
+    noise += np.float32(0.5)
+    return np.clip(noise, 0, 255, out=noise).astype(np.uint8)
