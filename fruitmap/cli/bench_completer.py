@@ -54,6 +54,13 @@ def register(subparsers) -> None:
     )
     parser.add_argument("--no-grpc", action="store_true", help="skip the gRPC round trip")
     parser.add_argument(
+        "--repeats",
+        type=int,
+        default=3,
+        help="timed runs of the full method per case, in-process and gRPC alternating; the "
+        "median is reported (default 3)",
+    )
+    parser.add_argument(
         "--prior", action="append", default=[], help="prior file to use for its species"
     )
     parser.add_argument("--out", default="bench_out/completer", help="output folder")
@@ -111,6 +118,27 @@ def _run_one(case, overrides: dict, run) -> tuple[dict, object | None]:
         return {"time_s": time.perf_counter() - start, "error": f"{error.reason}: {error}"}, None
     time_s = time.perf_counter() - start
     return {"time_s": time_s, **_scores(case, result)}, result
+
+
+def _full_pair(case, base: dict, local, client, repeats: int) -> list[dict]:
+    """The full method in-process and through gRPC, alternating `repeats` times; each row's
+    time is the median of its repeats (the machine is shared, so single timings are noisy)."""
+    local_times, remote_times = [], []
+    for _ in range(repeats):
+        local_row, result = _run_one(case, {}, local)
+        remote_row, remote = _run_one(case, {}, client.complete)
+        local_times.append(local_row["time_s"])
+        remote_times.append(remote_row["time_s"])
+    local_row["time_s"], remote_row["time_s"] = np.median(local_times), np.median(remote_times)
+    local_row["repeat_times_s"], remote_row["repeat_times_s"] = local_times, remote_times
+    if result is not None and remote is not None:
+        remote_row["pose_difference"] = float(
+            np.abs(remote.T_world_object - result.T_world_object).max()
+        )
+    return [
+        {**base, "variant": "full", **local_row},
+        {**base, "variant": GRPC_VARIANT, **remote_row},
+    ]
 
 
 def _mean(values) -> float:
@@ -206,9 +234,10 @@ def run(args: argparse.Namespace) -> int:
     species = args.species or ["sweet_pepper", "strawberry"]
     variants = [v.strip() for v in args.variants.split(",") if v.strip()]
     unknown = [v for v in variants if v not in VARIANTS]
-    if unknown or args.count < 1:
+    if unknown or args.count < 1 or args.repeats < 1:
         raise InvalidArgumentError(
-            f"unknown variants {unknown} or --count < 1 (variants: {', '.join(VARIANTS)})",
+            f"unknown variants {unknown}, or --count / --repeats < 1 "
+            f"(variants: {', '.join(VARIANTS)})",
             reason="BAD_ARG",
         )
     torch.set_num_threads(args.threads)
@@ -242,6 +271,10 @@ def run(args: argparse.Namespace) -> int:
                 # in-process and the gRPC runs complete exactly the same input.
                 case.inp = input_from_request(request_from_input(case.inp))
             print(f"{name}: {len(cases)} cases in {time.perf_counter() - generated:.1f} s")
+            # One untimed completion each way first: lazy imports, caches, thread pools.
+            _run_one(cases[0], {}, local)
+            if client is not None:
+                _run_one(cases[0], {}, client.complete)
             for case in cases:
                 base = {
                     "species": name,
@@ -252,15 +285,11 @@ def run(args: argparse.Namespace) -> int:
                     "views": len(case.inp.views),
                 }
                 for variant in variants:
-                    row, result = _run_one(case, VARIANTS[variant], local)
-                    rows.append({**base, "variant": variant, **row})
                     if variant == "full" and client is not None:
-                        remote_row, remote = _run_one(case, {}, client.complete)
-                        if result is not None and remote is not None:
-                            remote_row["pose_difference"] = float(
-                                np.abs(remote.T_world_object - result.T_world_object).max()
-                            )
-                        rows.append({**base, "variant": GRPC_VARIANT, **remote_row})
+                        rows.extend(_full_pair(case, base, local, client, args.repeats))
+                    else:
+                        row, _ = _run_one(case, VARIANTS[variant], local)
+                        rows.append({**base, "variant": variant, **row})
                 done = [r for r in rows if r["case"] == case.name]
                 print(
                     f"  {case.name} visibility {case.visibility:.2f}: "
@@ -305,7 +334,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _argv_text(args) -> str:
-    parts = [f"--count {args.count}", f"--threads {args.threads}"]
+    parts = [f"--count {args.count}", f"--threads {args.threads}", f"--repeats {args.repeats}"]
     parts += [f"--species {s}" for s in args.species or []]
     if args.device != "cpu":
         parts.append(f"--device {args.device}")
