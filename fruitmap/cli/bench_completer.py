@@ -314,6 +314,7 @@ def run(args: argparse.Namespace) -> int:
         "command": "fruitmap bench completer " + _argv_text(args),
         "date_utc": datetime.now(UTC).strftime("%Y-%m-%d %H:%M"),
         "machine": f"{platform.machine()} {platform.processor() or ''}".strip(),
+        "git_commit": _git_commit(),
         "torch_threads": args.threads,
         "device": args.device,
         "duration_s": time.perf_counter() - started,
@@ -331,6 +332,22 @@ def run(args: argparse.Namespace) -> int:
     print(table)
     print(f"wrote {out / 'completer.json'} and {out / 'completer.md'}")
     return 0
+
+
+def _git_commit() -> str:
+    """The commit the bench ran on (with `-dirty` when files differ), or "" outside git."""
+    import subprocess
+
+    try:
+        return subprocess.run(
+            ["git", "describe", "--always", "--dirty"],
+            cwd=Path(__file__).resolve().parent,
+            capture_output=True,
+            text=True,
+            timeout=10,
+        ).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return ""
 
 
 def _argv_text(args) -> str:
