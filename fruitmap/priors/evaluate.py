@@ -29,6 +29,14 @@ class FitProtocol:
     surface_only: bool = False
     iterations: int = 40
     metric_points: int = 10_000
+    # Weight of the Mahalanobis code prior (see fit_latent); None: 1e-9 with SDF samples, which
+    # constrain the shape well, 1e-8 for surface points only (chosen on held-out seed 1000001).
+    prior_weight: float | None = None
+
+    def effective_prior_weight(self) -> float:
+        if self.prior_weight is not None:
+            return self.prior_weight
+        return 1e-8 if self.surface_only else 1e-9
 
     def describe(self) -> str:
         text = f"{self.surface_points} surface points of the true mesh (SDF 0)"
@@ -37,7 +45,10 @@ class FitProtocol:
                 f" + {self.near_surface_samples} near-surface and {self.uniform_samples} uniform "
                 "SDF samples of it with their true SDF"
             )
-        return text + f"; LM on the latent only, <= {self.iterations} iterations, known pose"
+        return text + (
+            f"; LM on the latent only (code prior weight {self.effective_prior_weight():g}), "
+            f"<= {self.iterations} iterations, known pose"
+        )
 
 
 def mesh_resolution_m(prior: ShapePrior) -> float:
@@ -67,7 +78,13 @@ def evaluate_mesh_fit(prior: ShapePrior, mesh, seed: int, protocol: FitProtocol)
         points = np.concatenate([points, extra_points])
         sdf = np.concatenate([sdf, extra_sdf])
     started = time.perf_counter()
-    fit = fit_latent(prior, points, sdf, iterations=protocol.iterations)
+    fit = fit_latent(
+        prior,
+        points,
+        sdf,
+        iterations=protocol.iterations,
+        prior_weight=protocol.effective_prior_weight(),
+    )
     fit_s = time.perf_counter() - started
     resolution = mesh_resolution_m(prior)
     predicted = mesh_from_latent(prior, fit.latent, resolution)
