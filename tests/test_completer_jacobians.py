@@ -51,7 +51,10 @@ def _problem(rng: np.random.Generator, state: FitState, term: str) -> Completion
         mask_weight=1.0,
         depth_huber_m=0.05,
         use_depth=term == "depth",
-        use_mask=term == "mask",
+        use_mask=term in ("mask", "traced"),
+        # Exact model for the finite differences: decode every sample, keep every Jacobian.
+        trace=term == "traced",
+        jacobian_tolerance=0.0,
     )
     block.set_sampling(state)
     return CompletionProblem(decoder, [block])
@@ -62,7 +65,7 @@ def test_jacobian_matches_finite_differences(term: str) -> None:
     rng = np.random.default_rng(3)
     state = _state(rng)
     problem = _problem(rng, state, term)
-    (rows,) = problem.evaluate(state).terms
+    (rows,) = problem.linearise(problem.evaluate(state)).terms
     assert rows.name == term
     assert np.abs(rows.jacobian).max() > 0.0
     eps = 1e-6
@@ -81,6 +84,22 @@ def test_jacobian_matches_finite_differences(term: str) -> None:
         if scale > 1e-8 * np.linalg.norm(numeric):
             block_error = np.linalg.norm(numeric[:, columns] - rows.jacobian[:, columns]) / scale
             assert block_error <= 1e-4, f"{term} columns {columns}: {block_error:.2e}"
+
+
+def test_traced_rendering_matches_decoding_every_sample() -> None:
+    rng = np.random.default_rng(3)
+    state = _state(rng)
+    exact = _problem(rng, state, "mask")
+    traced = _problem(np.random.default_rng(3), state, "traced")
+    traced.blocks[0].rays = exact.blocks[0].rays
+    traced.blocks[0].set_sampling(state)
+    traced.blocks[0].trace = True
+    (a,) = exact.linearise(exact.evaluate(state)).terms
+    (b,) = traced.linearise(traced.evaluate(state)).terms
+    assert traced.blocks[0].decoded_samples < 0.7 * exact.blocks[0].decoded_samples
+    # Each skipped sample has o < e^-8 (3e-4): a few of them per ray.
+    np.testing.assert_allclose(b.residuals, a.residuals, atol=2e-3)
+    assert np.linalg.norm(b.jacobian - a.jacobian) <= 1e-3 * np.linalg.norm(a.jacobian)
 
 
 def test_render_derivatives_match_finite_differences_with_saturated_occupancy() -> None:

@@ -28,6 +28,9 @@ class ExponentialFit:
         )
         return Linearisation(x, [rows], decoded_points=0)
 
+    def linearise(self, lin: Linearisation) -> Linearisation:
+        return lin
+
     def retract(self, x: np.ndarray, delta: np.ndarray) -> np.ndarray:
         return x + delta
 
@@ -53,7 +56,8 @@ def test_converges_to_the_least_squares_optimum_from_far() -> None:
     assert result.status.converged
     np.testing.assert_allclose(result.state, [2.0, -1.3], atol=5e-3)
     # Accepted steps never raise the cost.
-    assert all(b <= a + 1e-15 for a, b in zip(result.cost_history, result.cost_history[1:]))
+    history = result.cost_history
+    assert all(b <= a + 1e-15 for a, b in zip(history, history[1:], strict=False))
 
 
 def test_rejected_steps_raise_the_damping() -> None:

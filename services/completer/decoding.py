@@ -59,3 +59,18 @@ def evaluate_sdf(decoder: Any, points_object: np.ndarray, latent: np.ndarray) ->
     return SdfSamples(
         _to_numpy(sdf).reshape(n), _to_numpy(grad_point).reshape(n, 3), _to_numpy(grad_latent)
     )
+
+
+def evaluate_sdf_values(decoder: Any, points_object: np.ndarray, latent: np.ndarray) -> np.ndarray:
+    """SDF values only (N,): the decoder's fast forward path when it has one."""
+    n = len(points_object)
+    if n == 0:
+        return np.zeros(0)
+    if hasattr(decoder, "sdf") and hasattr(decoder, "parameters"):
+        import torch
+
+        dtype, device = _decoder_tensor_kind(decoder)
+        points_t = torch.as_tensor(np.asarray(points_object), dtype=dtype, device=device)
+        latent_t = torch.as_tensor(np.asarray(latent), dtype=dtype, device=device)
+        return _to_numpy(decoder.sdf(points_t, latent_t)).reshape(n)
+    return evaluate_sdf(decoder, points_object, latent).sdf

@@ -58,6 +58,7 @@ class ShapeExtent:
     width_m: float  # max of the x and y extents
     height_m: float  # z extent
     centre: np.ndarray
+    radius_m: float  # largest distance of the shape from the object origin
 
 
 _EXTENT_CACHE: dict[int, tuple[object, ShapeExtent]] = {}
@@ -73,7 +74,8 @@ def _mean_extent(prior) -> ShapeExtent:
     low, high = axis[inside.min(axis=0)], axis[inside.max(axis=0)]
     step = axis[1] - axis[0]
     size = high - low + step
-    return ShapeExtent(float(max(size[0], size[1])), float(size[2]), 0.5 * (low + high))
+    radius = float(np.linalg.norm(axis[inside], axis=1).max()) + np.sqrt(3.0) * step
+    return ShapeExtent(float(max(size[0], size[1])), float(size[2]), 0.5 * (low + high), radius)
 
 
 def mean_shape_extent(prior) -> ShapeExtent:

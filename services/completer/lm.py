@@ -56,6 +56,7 @@ class LmResult:
 
 class LmProblem(Protocol):
     def evaluate(self, state: Any) -> Any: ...
+    def linearise(self, evaluation: Any) -> Any: ...
     def retract(self, state: Any, delta: np.ndarray) -> Any: ...
     def refresh(self, state: Any) -> bool: ...
     def step_is_small(self, before: Any, after: Any) -> bool: ...
@@ -102,7 +103,7 @@ def solve(
     """Minimise the problem's robust weighted least-squares cost from `initial_state`."""
     state = initial_state
     problem.refresh(state)
-    lin = problem.evaluate(state)
+    lin = problem.linearise(problem.evaluate(state))
     evaluations = 1
     damping = settings.initial_damping
     nu = 2.0
@@ -151,16 +152,19 @@ def solve(
             nu = 2.0
             accepted += 1
             previous_state = state
-            state, lin = candidate, candidate_lin
+            state = candidate
             if problem.refresh(state):
-                lin = problem.evaluate(state)
+                candidate_lin = problem.evaluate(state)
                 evaluations += 1
+            lin = candidate_lin
             if actual <= 0.5 * settings.relative_decrease_tolerance * cost:
                 status = LmStatus.CONVERGED_COST
                 break
             if problem.step_is_small(previous_state, state):
                 status = LmStatus.CONVERGED_STEP
                 break
+            if iteration < settings.max_iterations:
+                lin = problem.linearise(lin)
         else:
             damping *= nu
             nu *= 2.0
@@ -168,7 +172,7 @@ def solve(
                 status = LmStatus.NO_DESCENT
                 break
     robust = iteration >= settings.huber_start_iteration
-    _, _, _, _, valid = lin.stacked()
+    valid = np.concatenate([term.valid for term in lin.terms])
     cost, term_costs = _cost(lin, valid, robust)
     if not history or history[-1] != cost:
         history.append(cost)

@@ -18,6 +18,7 @@ from fruitmap.completer.initialisation import (
     pose_at,
     tilt_hypotheses,
 )
+from fruitmap.completer.meshing import mesh_from_sdf
 from fruitmap.completer.problem import CompletionProblem
 from fruitmap.completer.regulariser import LatentBlock
 from fruitmap.completer.rendering import RenderBlock, sample_rays
@@ -33,6 +34,8 @@ from fruitmap.completer.types import (
 from fruitmap.errors import FittingError
 from fruitmap.geometry import sim3
 from fruitmap.species import species_info
+
+HYPOTHESIS_POINTS = 500
 
 
 def _decoder_on(prior, device: str):
@@ -64,7 +67,9 @@ def _best_hypothesis(
     count = params.rotation_hypotheses
     if count <= 1 or params.hypothesis_iterations <= 0:
         return start
-    problem = CompletionProblem(decoder, _surface_blocks(points, params, prior.latent_size))
+    # A few hundred points are enough to rank the hypotheses.
+    subset = points[:: max(1, len(points) // HYPOTHESIS_POINTS)]
+    problem = CompletionProblem(decoder, _surface_blocks(subset, params, prior.latent_size))
     settings = lm.LmSettings(
         initial_damping=params.damping,
         max_iterations=params.hypothesis_iterations,
@@ -90,6 +95,21 @@ def complete(
     device: str = "cpu",
 ) -> CompletionResult:
     """Shape, Sim(3) pose and mesh of one fruit from its submap points and views."""
+    # The solver's matrices are small (a few thousand rows x 39): a multi-threaded BLAS only
+    # adds synchronisation, which on a busy 2-core machine cost up to 100x (measured: 8000 x 39
+    # normal equations 360 ms with OpenBLAS threads vs 3 ms with one). The decoder's torch
+    # threads are not affected (torch does not use numpy's OpenBLAS).
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # pragma: no cover - threadpoolctl is a dependency
+        return _complete(inp, prior, stop_check=stop_check, device=device)
+    with threadpool_limits(limits={"openblas": 1}):
+        return _complete(inp, prior, stop_check=stop_check, device=device)
+
+
+def _complete(
+    inp: CompletionInput, prior, *, stop_check: StopCheck | None, device: str
+) -> CompletionResult:
     t_start = time.perf_counter()
     params = inp.params
     info = species_info(inp.species)
@@ -138,6 +158,9 @@ def complete(
                 depth_huber_m=params.depth_huber_m,
                 use_depth=params.use_depth_term,
                 use_mask=params.use_mask_term,
+                # Beyond 1.3 x the mean shape's radius the SDF is > 1 cm = 10 sigma for any
+                # plausible latent: free space, not worth decoding.
+                decode_radius_m=min(prior.radius_bound_m, 1.3 * mean_shape_extent(prior).radius_m),
             )
             render_block.set_sampling(state)
             blocks.append(render_block)
@@ -159,10 +182,14 @@ def complete(
     T_world_object = sim3.inverse(fit.state.T_object_world)
     scale, _, _ = sim3.split(T_world_object)
     reasons = plausibility.check(T_world_object, plausibility.PlausibilityBounds())
-    from fruitmap.priors.meshing import mesh_from_latent
-
     resolution = params.mesh_resolution_m or info.mesh_resolution_m
-    mesh = mesh_from_latent(prior, fit.state.latent, resolution)
+    mesh = mesh_from_sdf(
+        decoder,
+        fit.state.latent,
+        radius_m=prior.radius_bound_m,
+        clamp_m=prior.clamp_distance_m,
+        resolution_m=resolution,
+    )
     vertices_world = sim3.act(T_world_object, np.asarray(mesh.vertices)).astype(np.float32)
     t_end = time.perf_counter()
 

@@ -1,8 +1,10 @@
-"""The completion problem: residual blocks over one state, decoded in ONE batched call.
+"""The completion problem: residual blocks over one state.
 
-`evaluate` gathers every block's query points, calls the decoder once for all of them (the
-Jacobians of all points come from a single backward pass), and stacks the rows. `retract` applies
-an increment the way the Jacobians assume it: T_object_world <- exp(xi) T_object_world, z <- z + dz.
+`evaluate` computes residuals from SDF values only (the decoder's forward pass): this is all
+a trial step of the solver needs. `linearise` then adds the Jacobians of an evaluated state with
+ONE batched decoder call over every block's points (the per-point gradients w.r.t. point and
+latent come from a single backward pass). `retract` applies an increment the way the Jacobians
+assume it: T_object_world <- exp(xi) T_object_world, z <- z + dz.
 """
 
 from __future__ import annotations
@@ -12,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from fruitmap.completer.decoding import SdfSamples, evaluate_sdf
+from fruitmap.completer.decoding import SdfSamples, evaluate_sdf, evaluate_sdf_values
 from fruitmap.completer.rendering import RenderBlock
 from fruitmap.completer.residual_block import POSE_DOF, FitState, ResidualBlock, TermRows
 from fruitmap.geometry import sim3, so3
@@ -20,11 +22,12 @@ from fruitmap.geometry import sim3, so3
 
 @dataclass
 class Linearisation:
-    """All rows at one state, and the decoder's point count (for timing reports)."""
+    """All rows at one state; `jacobian` of each term is None until linearised."""
 
     state: FitState
     terms: list[TermRows]
-    decoded_points: int
+    decoded_points: int = 0
+    token: int = 0
 
     def stacked(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(residuals, jacobian, weights, huber thresholds, valid) over all terms."""
@@ -41,7 +44,7 @@ class StepTolerances:
     """A step is small when every part of it is below its tolerance (world units)."""
 
     translation_m: float = 2e-4
-    rotation_rad: float = np.deg2rad(0.2)
+    rotation_rad: float = float(np.deg2rad(0.2))
     log_scale: float = 1e-3
     latent: float = 1e-3
 
@@ -57,16 +60,34 @@ class CompletionProblem:
         self.decoder = decoder
         self.blocks = blocks
         self.step_tolerances = step_tolerances or StepTolerances()
-
-    @property
-    def parameter_count_pose(self) -> int:
-        return POSE_DOF
+        self.decoded_values = 0
+        self.decoded_jacobians = 0
+        self._token = 0
 
     def evaluate(self, state: FitState) -> Linearisation:
-        queries = [block.query_points(state) for block in self.blocks]
-        counts = [len(q) for q in queries]
-        samples = evaluate_sdf(self.decoder, np.concatenate(queries), state.latent)
+        """Residual rows at `state` from SDF values only (no Jacobians)."""
+        counter = [0]
+
+        def sdf_values(points: np.ndarray) -> np.ndarray:
+            counter[0] += len(points)
+            return evaluate_sdf_values(self.decoder, points, state.latent)
+
         terms: list[TermRows] = []
+        for block in self.blocks:
+            terms.extend(block.evaluate_values(state, sdf_values))
+        self.decoded_values += counter[0]
+        self._token += 1
+        return Linearisation(state, terms, decoded_points=counter[0], token=self._token)
+
+    def linearise(self, lin: Linearisation) -> Linearisation:
+        """Add the Jacobians to the rows of the most recent `evaluate`."""
+        if lin.token != self._token:
+            raise RuntimeError("linearise() needs the most recent evaluation of the problem")
+        queries = [block.jacobian_points() for block in self.blocks]
+        counts = [len(q) for q in queries]
+        samples = evaluate_sdf(self.decoder, np.concatenate(queries), lin.state.latent)
+        self.decoded_jacobians += len(samples.sdf)
+        jacobians: list[np.ndarray] = []
         start = 0
         for block, count in zip(self.blocks, counts, strict=False):
             part = SdfSamples(
@@ -74,9 +95,11 @@ class CompletionProblem:
                 samples.grad_point[start : start + count],
                 samples.grad_latent[start : start + count],
             )
-            terms.extend(block.assemble(state, part))
+            jacobians.extend(block.jacobian(part))
             start += count
-        return Linearisation(state, terms, decoded_points=start)
+        for term, jacobian in zip(lin.terms, jacobians, strict=True):
+            term.jacobian = jacobian
+        return lin
 
     def retract(self, state: FitState, delta: np.ndarray) -> FitState:
         return FitState(

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from fruitmap.completer.decoding import SdfSamples
-from fruitmap.completer.residual_block import POSE_DOF, FitState, TermRows
+from fruitmap.completer.residual_block import POSE_DOF, FitState, SdfValues, TermRows
 
 
 class LatentBlock:
@@ -15,20 +15,24 @@ class LatentBlock:
         self.latent_size = int(latent_size)
         self.weight = float(weight)
 
-    def query_points(self, state: FitState) -> np.ndarray:
-        return np.zeros((0, 3))
-
-    def assemble(self, state: FitState, samples: SdfSamples) -> list[TermRows]:
+    def evaluate_values(self, state: FitState, sdf_values: SdfValues) -> list[TermRows]:
         c = self.latent_size
-        jacobian = np.zeros((c, POSE_DOF + c))
-        jacobian[:, POSE_DOF:] = np.eye(c)
         return [
             TermRows(
                 name="latent",
                 residuals=np.asarray(state.latent, dtype=np.float64).copy(),
-                jacobian=jacobian,
+                jacobian=None,
                 weights=np.full(c, self.weight),
                 huber=np.inf,
                 valid=np.ones(c, dtype=bool),
             )
         ]
+
+    def jacobian_points(self) -> np.ndarray:
+        return np.zeros((0, 3))
+
+    def jacobian(self, samples: SdfSamples) -> list[np.ndarray]:
+        c = self.latent_size
+        jacobian = np.zeros((c, POSE_DOF + c))
+        jacobian[:, POSE_DOF:] = np.eye(c)
+        return [jacobian]

@@ -24,13 +24,17 @@ import scipy.sparse
 from scipy.special import expit
 
 from fruitmap.completer.decoding import SdfSamples
-from fruitmap.completer.residual_block import FitState, TermRows, sdf_parameter_rows
+from fruitmap.completer.residual_block import FitState, SdfValues, TermRows, sdf_parameter_rows
 from fruitmap.completer.types import ViewObservation
 from fruitmap.geometry import sim3
 
 # Sampling range around the object centre, in units of R s (reference implementation).
 NEAR_RANGE = 1.0
 FAR_RANGE = 0.8
+# Sphere tracing along a ray: samples closer than SKIP_SAFETY x (v - FREE_MARGIN_SIGMAS sigma)
+# ahead of a sample with SDF v are free space (o < e^-8 = 3e-4) and are not decoded.
+FREE_MARGIN_SIGMAS = 8.0
+SKIP_SAFETY = 0.9
 
 
 @dataclass
@@ -72,7 +76,9 @@ def sample_rays(
         bg = rng.choice(len(bg_rows), size=min(background_pixels, len(bg_rows)), replace=False)
         v = np.concatenate([rows[fg], bg_rows[bg]]).astype(np.float64)
         u = np.concatenate([cols[fg], bg_cols[bg]]).astype(np.float64)
-        pixels = np.stack([u, v, np.ones_like(u)], axis=1)
+        # Pixel (u, v) covers [u, u+1) x [v, v+1): its centre is at +0.5 (the project's renderer
+        # and back-projection use the same convention).
+        pixels = np.stack([u + 0.5, v + 0.5, np.ones_like(u)], axis=1)
         directions.append(pixels @ np.linalg.inv(np.asarray(view.K, dtype=np.float64)).T)
         depths.append(np.asarray(view.depth_m, dtype=np.float64)[v.astype(int), u.astype(int)])
         foreground.append(np.arange(len(u)) < len(fg))
@@ -123,7 +129,17 @@ def render(occupancy: np.ndarray, first_depth: np.ndarray, step: np.ndarray) -> 
 
 
 class RenderBlock:
-    """Depth and mask rows, one per ray (paper Eqs. 7-8), occluded background rays dropped."""
+    """Depth and mask rows, one per ray (paper Eqs. 7-8), occluded background rays dropped.
+
+    Cost control (none of it changes the model beyond ~1e-5 in any occupancy):
+    - only samples inside a sphere of `decode_radius_m` (object frame; default the prior's
+      radius bound) are decoded, the rest are free space (SDF = clamp distance);
+    - with `trace`, each ray is decoded front to back like sphere tracing: an SDF value v lets
+      the samples closer than 0.9 (v - 8 sigma) ahead be skipped (the SDF changes at most by the
+      distance, and o < e^-8 there), and a ray stops once its transmittance is < 1e-6;
+    - Jacobians are decoded only at samples whose derivative coefficient is at least
+      `jacobian_tolerance` x the largest one (the others change a Jacobian row by less).
+    """
 
     def __init__(
         self,
@@ -139,10 +155,14 @@ class RenderBlock:
         depth_huber_m: float,
         use_depth: bool = True,
         use_mask: bool = True,
+        decode_radius_m: float | None = None,
+        trace: bool = True,
+        jacobian_tolerance: float = 1e-4,
     ):
         self.rays = rays
         self.samples_per_ray = int(samples_per_ray)
         self.radius_bound_m = float(radius_bound_m)
+        self.decode_radius_m = float(decode_radius_m or radius_bound_m)
         self.clamp_distance_m = float(clamp_distance_m)
         self.sigma = float(surface_noise_m)
         self.occlusion_threshold_m = float(occlusion_threshold_m)
@@ -151,12 +171,16 @@ class RenderBlock:
         self.depth_huber_m = float(depth_huber_m)
         self.use_depth = use_depth
         self.use_mask = use_mask
+        self.trace = trace
+        self.jacobian_tolerance = float(jacobian_tolerance)
         self.sampling_centre_depth_m = np.zeros(len(rays.T_world_camera))
         self.sample_points_world = np.zeros((len(rays), self.samples_per_ray, 3))
         self.first_depth = np.zeros(len(rays))
         self.step = np.ones(len(rays))
-        self._inside = np.zeros((len(rays), self.samples_per_ray), dtype=bool)
-        self._points_object = np.zeros((0, 3))
+        self.decoded_samples = 0
+        self._need = np.zeros((len(rays), self.samples_per_ray), dtype=bool)
+        self._points_need = np.zeros((0, 3))
+        self._coefficients: list[np.ndarray] = []
 
     def centre_depths(self, state: FitState) -> tuple[np.ndarray, float]:
         """z-depth of the object centre in each camera, and the object's scale s (world/object)."""
@@ -190,33 +214,72 @@ class RenderBlock:
         moved = np.abs(centre_depth - self.sampling_centre_depth_m)
         return bool(np.any(moved > tolerance * self.radius_bound_m * scale))
 
-    def query_points(self, state: FitState) -> np.ndarray:
-        points = sim3.act(state.T_object_world, self.sample_points_world.reshape(-1, 3))
-        # Only samples inside the prior's bounding sphere are decoded; outside, the SDF is
-        # taken as the clamp distance (free space, o ~ exp(-clamp / sigma) ~ 0).
-        inside = np.einsum("ij,ij->i", points, points) < self.radius_bound_m**2
-        self._inside = inside.reshape(self.sample_points_world.shape[:2])
-        self._points_object = points[inside]
-        return self._points_object
-
-    def assemble(self, state: FitState, samples: SdfSamples) -> list[TermRows]:
-        n, N = self._inside.shape
+    def _decode(self, points: np.ndarray, inside: np.ndarray, sdf_values: SdfValues) -> np.ndarray:
+        """SDF (n, N) at the samples: decoded inside the sphere, the clamp distance elsewhere;
+        the bool array of decoded samples is kept in self._decoded."""
+        n, N = inside.shape
         sdf = np.full((n, N), self.clamp_distance_m)
-        sdf[self._inside] = samples.sdf
+        if not self.trace:
+            sdf[inside] = sdf_values(points[inside])
+            self._decoded = inside
+            self.decoded_samples = int(inside.sum())
+            return sdf
+        decoded = np.zeros((n, N), dtype=bool)
+        spacing = np.linalg.norm(points[:, 1] - points[:, 0], axis=1)  # object frame
+        transmittance = np.ones(n)
+        pointer = np.argmax(inside, axis=1)
+        active = inside.any(axis=1)
+        margin = FREE_MARGIN_SIGMAS * self.sigma
+        rows_all = np.arange(n)
+        while active.any():
+            rays = rows_all[active]
+            k = pointer[rays]
+            v = sdf_values(points[rays, k])
+            sdf[rays, k] = v
+            decoded[rays, k] = True
+            transmittance[rays] *= expit(v / self.sigma)  # 1 - o
+            skip = np.floor(SKIP_SAFETY * np.maximum(v - margin, 0.0) / spacing[rays]).astype(
+                np.int64
+            )
+            following = k + 1 + skip
+            opaque = transmittance[rays] < 1e-6
+            done = opaque | (following >= N)
+            done |= ~inside[rays, np.minimum(following, N - 1)]
+            # Behind an opaque point nothing is seen: treat the rest of the ray as inside.
+            if opaque.any():
+                opaque_rays = rays[opaque]
+                rest = np.arange(N)[None, :] > k[opaque][:, None]
+                block = sdf[opaque_rays]
+                block[rest] = -self.clamp_distance_m
+                sdf[opaque_rays] = block
+            pointer[rays] = following
+            active[rays[done]] = False
+        self._decoded = decoded
+        self.decoded_samples = int(decoded.sum())
+        return sdf
+
+    def evaluate_values(self, state: FitState, sdf_values: SdfValues) -> list[TermRows]:
+        n, N = self.sample_points_world.shape[:2]
+        points = sim3.act(state.T_object_world, self.sample_points_world.reshape(-1, 3))
+        points = points.reshape(n, N, 3)
+        inside = np.einsum("nsi,nsi->ns", points, points) < self.decode_radius_m**2
+        sdf = self._decode(points, inside, sdf_values)
         occupancy = expit(-sdf / self.sigma)
         rendered = render(occupancy, self.first_depth, self.step)
-        ray_of_sample, _ = np.nonzero(self._inside)
-        occupancy_in = occupancy[self._inside]
-        d_occupancy_d_sdf = -occupancy_in * (1.0 - occupancy_in) / self.sigma
-        rows = sdf_parameter_rows(self._points_object, samples)
-        # Sum the per-sample rows into one row per ray with a sparse (rays x samples) matrix.
-        columns = np.arange(len(ray_of_sample))
-
-        def per_ray(coefficients: np.ndarray) -> np.ndarray:
-            A = scipy.sparse.csr_matrix(
-                (coefficients, (ray_of_sample, columns)), shape=(n, len(columns))
-            )
-            return np.asarray(A @ rows)
+        d_occupancy_d_sdf = -occupancy * (1.0 - occupancy) / self.sigma
+        coefficients = []
+        if self.use_depth:
+            coefficients.append(rendered.d_depth_d_occupancy * d_occupancy_d_sdf)
+        if self.use_mask:
+            coefficients.append(rendered.d_mask_d_occupancy * d_occupancy_d_sdf)
+        need = np.zeros((n, N), dtype=bool)
+        for c in coefficients:
+            magnitude = np.abs(c)
+            need |= magnitude > self.jacobian_tolerance * magnitude.max(initial=0.0)
+        need &= self._decoded
+        self._need = need
+        self._points_need = points[need]
+        self._coefficients = [c[need] for c in coefficients]
 
         termination_depth = self.first_depth + N * self.step
         measured = self.rays.measured_depth_m
@@ -228,27 +291,42 @@ class RenderBlock:
         terms = []
         if self.use_depth:
             target = np.where(background, termination_depth, measured)
-            coefficients = rendered.d_depth_d_occupancy[self._inside] * d_occupancy_d_sdf
             terms.append(
                 TermRows(
                     name="depth",
                     residuals=rendered.depth - target,
-                    jacobian=per_ray(coefficients),
+                    jacobian=None,
                     weights=np.full(n, self.depth_weight * weight),
                     huber=self.depth_huber_m,
                     valid=(self.rays.foreground & (measured > 0.0)) | (background & ~occluded),
                 )
             )
         if self.use_mask:
-            coefficients = rendered.d_mask_d_occupancy[self._inside] * d_occupancy_d_sdf
             terms.append(
                 TermRows(
                     name="mask",
                     residuals=rendered.mask - self.rays.foreground.astype(np.float64),
-                    jacobian=per_ray(coefficients),
+                    jacobian=None,
                     weights=np.full(n, self.mask_weight * weight),
                     huber=np.inf,
                     valid=self.rays.foreground | ~occluded,
                 )
             )
         return terms
+
+    def jacobian_points(self) -> np.ndarray:
+        return self._points_need
+
+    def jacobian(self, samples: SdfSamples) -> list[np.ndarray]:
+        n = len(self.rays)
+        rows = sdf_parameter_rows(self._points_need, samples)
+        ray_of_sample, _ = np.nonzero(self._need)
+        columns = np.arange(len(ray_of_sample))
+        # Sum the per-sample rows into one row per ray with a sparse (rays x samples) matrix.
+        return [
+            np.asarray(
+                scipy.sparse.csr_matrix((c, (ray_of_sample, columns)), shape=(n, len(columns)))
+                @ rows
+            )
+            for c in self._coefficients
+        ]

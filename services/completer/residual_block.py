@@ -1,13 +1,20 @@
 """What a residual block gives the solver: rows of residuals, their Jacobian and weights.
 
 The parameters are x = [xi (7), z (C)]: a left sim(3) increment of T_object_world
-(T <- exp(xi) T, see fruitmap.geometry.sim3) and the latent code. A block first names the
-object-frame points where it needs the SDF (`query_points`), so that one decoder call serves
-every block, then turns the decoded values into rows (`assemble`).
+(T <- exp(xi) T, see fruitmap.geometry.sim3) and the latent code. Evaluation has two phases so
+that a trial step of the solver costs only SDF values, and so that one decoder call gives the
+Jacobians of every block:
+
+1. `evaluate_values(state, sdf_values)`: residuals and weights (rows without a Jacobian);
+   `sdf_values(points_object)` is the decoder's forward pass for the state's latent;
+2. `jacobian_points()`: the object-frame points of the last evaluation whose SDF gradient the
+   rows need (rows of negligible sensitivity are left out), then `jacobian(samples)` with the
+   decoder's values and gradients at those points.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -16,6 +23,8 @@ import numpy as np
 from fruitmap.completer.decoding import SdfSamples
 
 POSE_DOF = 7
+
+SdfValues = Callable[[np.ndarray], np.ndarray]
 
 
 @dataclass
@@ -32,23 +41,24 @@ class TermRows:
 
     The term's cost is sum(valid * weights * rho(residuals)) with rho the Huber function of
     threshold `huber` (np.inf: plain squares), so weights carry the paper's w / count.
+    `jacobian` is None until the rows are linearised.
     """
 
     name: str
     residuals: np.ndarray  # (m,)
-    jacobian: np.ndarray  # (m, 7 + C)
+    jacobian: np.ndarray | None  # (m, 7 + C)
     weights: np.ndarray  # (m,)
     huber: float
-    valid: np.ndarray  # (m,) bool: rows this linearisation keeps (e.g. not occluded)
+    valid: np.ndarray  # (m,) bool: rows this evaluation keeps (e.g. not occluded)
 
 
 class ResidualBlock(Protocol):
-    def query_points(self, state: FitState) -> np.ndarray:
-        """Object-frame points (n, 3) where this block needs the SDF."""
-        ...
+    def evaluate_values(self, state: FitState, sdf_values: SdfValues) -> list[TermRows]: ...
 
-    def assemble(self, state: FitState, samples: SdfSamples) -> list[TermRows]:
-        """Rows of this block's terms from the SDF at the points of `query_points`."""
+    def jacobian_points(self) -> np.ndarray: ...
+
+    def jacobian(self, samples: SdfSamples) -> list[np.ndarray]:
+        """One Jacobian per term returned by the last `evaluate_values`, same order."""
         ...
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from fruitmap.completer.decoding import SdfSamples
-from fruitmap.completer.residual_block import FitState, TermRows, sdf_parameter_rows
+from fruitmap.completer.residual_block import FitState, SdfValues, TermRows, sdf_parameter_rows
 from fruitmap.geometry import sim3
 
 
@@ -18,19 +18,22 @@ class SurfaceBlock:
         self.huber_m = float(huber_m)
         self._points_object = np.zeros((0, 3))
 
-    def query_points(self, state: FitState) -> np.ndarray:
+    def evaluate_values(self, state: FitState, sdf_values: SdfValues) -> list[TermRows]:
         self._points_object = sim3.act(state.T_object_world, self.points_world)
-        return self._points_object
-
-    def assemble(self, state: FitState, samples: SdfSamples) -> list[TermRows]:
         n = len(self.points_world)
         return [
             TermRows(
                 name="surface",
-                residuals=samples.sdf,
-                jacobian=sdf_parameter_rows(self._points_object, samples),
+                residuals=sdf_values(self._points_object),
+                jacobian=None,
                 weights=np.full(n, self.weight / max(n, 1)),
                 huber=self.huber_m,
                 valid=np.ones(n, dtype=bool),
             )
         ]
+
+    def jacobian_points(self) -> np.ndarray:
+        return self._points_object
+
+    def jacobian(self, samples: SdfSamples) -> list[np.ndarray]:
+        return [sdf_parameter_rows(self._points_object, samples)]

@@ -1,0 +1,94 @@
+"""The completed mesh: marching cubes on the SDF over +-R, decoded only near the surface.
+
+A dense grid at 2 mm over +-8 cm is 81^3 = 531k decoder queries; most are far from the surface.
+So the grid is decoded coarsely first (every `coarse_factor`-th node), and a coarse cell is
+refined only where the zero level set may pass through it: where some corner has
+|SDF| <= 1.5 x the cell diagonal (an SDF changes at most by the distance travelled). Fine nodes
+of the other cells keep the sign of their coarse cell (every corner there has the same sign), so
+marching cubes finds exactly the crossings of the fully decoded grid.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import trimesh
+
+from fruitmap.completer.decoding import evaluate_sdf_values
+from fruitmap.errors import FittingError, InvalidArgumentError
+
+
+def _dilate_up(mask: np.ndarray) -> np.ndarray:
+    """Each marked cell-origin node also marks its +1 neighbours (the cell's far corners)."""
+    out = mask.copy()
+    for axis in range(3):
+        shifted = np.zeros_like(out)
+        index = [slice(None)] * 3
+        source = [slice(None)] * 3
+        index[axis], source[axis] = slice(1, None), slice(None, -1)
+        shifted[tuple(index)] = out[tuple(source)]
+        out |= shifted
+    return out
+
+
+def mesh_from_sdf(
+    decoder,
+    latent: np.ndarray,
+    *,
+    radius_m: float,
+    clamp_m: float,
+    resolution_m: float,
+    coarse_factor: int = 4,
+) -> trimesh.Trimesh:
+    """Zero level set of the decoder's SDF for `latent` on a grid over +-radius_m (object frame)."""
+    from skimage.measure import marching_cubes
+
+    if not resolution_m > 0:
+        raise InvalidArgumentError(
+            f"mesh resolution must be > 0, got {resolution_m}", reason="BAD_RESOLUTION"
+        )
+    f = int(coarse_factor)
+    coarse_count = int(np.ceil(2 * radius_m / (resolution_m * f))) + 1
+    count = (coarse_count - 1) * f + 1
+    if count > 1024:
+        raise InvalidArgumentError(
+            f"mesh resolution {resolution_m} m needs {count}^3 grid nodes", reason="BAD_RESOLUTION"
+        )
+    axis = -radius_m + resolution_m * np.arange(count)
+    coarse_axis = axis[::f]
+    coarse_nodes = np.stack(np.meshgrid(coarse_axis, coarse_axis, coarse_axis, indexing="ij"), -1)
+    coarse = evaluate_sdf_values(decoder, coarse_nodes.reshape(-1, 3), latent)
+    coarse = coarse.reshape((coarse_count,) * 3)
+
+    # Cells whose corners may straddle the surface (the min over the 8 corners of |SDF|).
+    corner_min = np.abs(coarse)
+    for a in range(3):
+        index = [slice(None)] * 3
+        index[a] = slice(1, None)
+        other = [slice(None)] * 3
+        other[a] = slice(None, -1)
+        corner_min = np.minimum(corner_min[tuple(other)], corner_min[tuple(index)])
+    diagonal = np.sqrt(3.0) * resolution_m * f
+    refine = corner_min <= 1.5 * diagonal  # (coarse_count - 1)^3 cells
+    fine_mask = np.repeat(np.repeat(np.repeat(refine, f, 0), f, 1), f, 2)
+    fine_mask = np.pad(fine_mask, ((0, 1),) * 3)
+    fine_mask = _dilate_up(fine_mask)
+
+    # Fill every node with its coarse cell's sign at the clamp distance, then decode near the
+    # surface.
+    node_cell = np.minimum(np.arange(count) // f, coarse_count - 1)
+    values = np.sign(coarse[np.ix_(node_cell, node_cell, node_cell)]) * clamp_m
+    nodes = np.argwhere(fine_mask)
+    if len(nodes):
+        values[fine_mask] = evaluate_sdf_values(decoder, axis[nodes], latent)
+    if not (values.min() < 0.0 < values.max()):
+        raise FittingError(
+            "the fitted SDF has no zero crossing inside the radius bound (no surface)",
+            reason="EMPTY_SHAPE",
+        )
+    padded = np.pad(values, 1, constant_values=clamp_m)
+    vertices, faces, _, _ = marching_cubes(padded, level=0.0, spacing=(resolution_m,) * 3)
+    vertices += axis[0] - resolution_m
+    mesh = trimesh.Trimesh(vertices=vertices, faces=faces, process=True)
+    if mesh.volume < 0:  # outward normals whatever the winding convention of marching cubes
+        mesh.invert()
+    return mesh
