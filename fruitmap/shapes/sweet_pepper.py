@@ -17,6 +17,8 @@ import trimesh
 
 from fruitmap.shapes import radial_mesh
 
+MIN_WIDTH_M = 0.05
+
 
 @dataclass(frozen=True)
 class SweetPepperParams:
@@ -61,8 +63,9 @@ def sweet_pepper_params(seed: int) -> SweetPepperParams:
     start = rng.uniform(0.0, 2.0 * np.pi)
     spacing = 2.0 * np.pi / n_lobes
     angles = start + spacing * np.arange(n_lobes) + rng.uniform(-0.18, 0.18, n_lobes)
-    # Tall peppers must stay narrower to fit the species' bounding sphere (radius 0.08 m).
     height_m = rng.uniform(0.062, 0.118)
+    # Keep the body at least MIN_WIDTH_M wide: narrower would be a chilli, not a sweet pepper.
+    aspect = min(aspect, height_m / MIN_WIDTH_M)
     return SweetPepperParams(
         height_m=float(height_m),
         n_lobes=n_lobes,
