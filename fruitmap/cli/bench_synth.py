@@ -32,7 +32,7 @@ def register(subparsers) -> None:
         "--species", action="append", help="repeatable; default sweet_pepper and strawberry"
     )
     parser.add_argument("--frames", type=int, default=300, help="frames (default 300)")
-    parser.add_argument("--fruits", type=int, default=20, help="fruits (default 20)")
+    parser.add_argument("--fruits", type=int, default=30, help="fruits (default 30)")
     parser.add_argument("--repeats", type=int, default=3, help="runs per species (default 3)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", default="bench_out/synth", help="output folder")

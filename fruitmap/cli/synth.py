@@ -18,7 +18,7 @@ def register(subparsers) -> None:
     synth.add_argument(
         "--species", default="sweet_pepper", help="sweet_pepper (default) or strawberry"
     )
-    synth.add_argument("--fruits", type=int, default=20, help="number of fruits (default 20)")
+    synth.add_argument("--fruits", type=int, default=30, help="number of fruits (default 30)")
     synth.add_argument("--frames", type=int, default=300, help="frames at 15 Hz (default 300)")
     synth.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     synth.add_argument(

@@ -143,7 +143,8 @@ class Occupancy:
 
     def __init__(self):
         self._scenes: list = []
-        self._spheres: list[tuple[np.ndarray, float]] = []
+        self._centres = np.zeros((0, 3))
+        self._radii = np.zeros(0)
 
     def add(self, fruit: SceneFruit) -> None:
         import open3d as o3d
@@ -156,22 +157,29 @@ class Occupancy:
         )
         centre = fruit.T_world_object[:3, 3]
         self._scenes.append(scene)
-        self._spheres.append((centre, float(np.linalg.norm(vertices - centre, axis=1).max())))
+        self._centres = np.vstack([self._centres, centre])
+        self._radii = np.append(self._radii, np.linalg.norm(vertices - centre, axis=1).max())
 
     def overlaps(self, vertices: np.ndarray, skip: int | None = None) -> bool:
         """Whether any of `vertices` lies inside a placed fruit (except number `skip`)."""
         import open3d as o3d
 
-        for index, (scene, (centre, radius)) in enumerate(
-            zip(self._scenes, self._spheres, strict=True)
-        ):
+        if len(self._scenes) == 0:
+            return False
+        # Bounding spheres first: most probes (leaves) are nowhere near most fruits.
+        centre = 0.5 * (vertices.min(axis=0) + vertices.max(axis=0))
+        reach = np.linalg.norm(vertices - centre, axis=1).max()
+        candidates = np.flatnonzero(
+            np.linalg.norm(self._centres - centre, axis=1) < self._radii + reach
+        )
+        for index in candidates:
             if index == skip:
                 continue
-            near = np.linalg.norm(vertices - centre, axis=1) < radius
+            near = np.linalg.norm(vertices - self._centres[index], axis=1) < self._radii[index]
             if not near.any():
                 continue
-            inside = scene.compute_occupancy(o3d.core.Tensor(vertices[near].astype(np.float32)))
-            if inside.numpy().any():
+            query = o3d.core.Tensor(vertices[near].astype(np.float32))
+            if self._scenes[index].compute_occupancy(query).numpy().any():
                 return True
         return False
 

@@ -34,7 +34,7 @@ MAX_FRUITS = 2_000
 class SynthConfig:
     out: Path
     species: str = "sweet_pepper"
-    n_fruits: int = 20
+    n_fruits: int = 30
     n_frames: int = 300
     seed: int = 0
     fruit_meshes: Path | None = None

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fruitmap.synth.primitives import Part, concat, tube
+from fruitmap.synth.primitives import Part, concat, cross3, tube
 from fruitmap.synth.profiles import RowProfile
 
 Blocked = Callable[[np.ndarray], bool]
@@ -70,7 +70,7 @@ def leaf_blade(
     axis = _unit(axis)
     up = np.array([0.0, 0.0, 1.0]) - axis * axis[2]
     up = _unit(up) if np.linalg.norm(up) > 1e-6 else np.array([1.0, 0.0, 0.0])
-    side = np.cross(up, axis)
+    side = cross3(up, axis)
     # Roll the blade about its axis: leaves are not all held flat.
     side, up = (
         np.cos(roll_rad) * side + np.sin(roll_rad) * up,

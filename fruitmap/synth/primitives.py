@@ -40,10 +40,16 @@ def _uniform_colours(n_faces: int, colour: Sequence[float]) -> np.ndarray:
     return np.tile(np.asarray(colour, dtype=np.float32), (n_faces, 1))
 
 
-def _perpendicular(direction: np.ndarray) -> np.ndarray:
-    helper = np.array([1.0, 0.0, 0.0]) if abs(direction[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    side = np.cross(direction, helper)
-    return side / np.linalg.norm(side)
+def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Cross product of (..., 3) arrays; np.cross costs more than the arithmetic on tiny inputs."""
+    return np.stack(
+        [
+            a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
+            a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
+            a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0],
+        ],
+        axis=-1,
+    )
 
 
 def tube(
@@ -51,35 +57,40 @@ def tube(
 ) -> Part:
     """A closed tube along a polyline (stems, petioles, pedicels, pipes).
 
-    Ring frames are carried along the polyline by projecting the previous side vector, which
-    keeps the tube from twisting.
+    Ring frames come from one fixed reference axis, the world axis least aligned with the
+    polyline's overall direction: no twist for the gently curving tubes of a plant, and no
+    per-ring loop.
     """
     points = np.asarray(points, dtype=np.float64)
     n = len(points)
     radii = np.broadcast_to(np.asarray(radius, dtype=np.float64), (n,))
     tangents = np.gradient(points, axis=0)
     tangents /= np.linalg.norm(tangents, axis=1, keepdims=True)
-    side = _perpendicular(tangents[0])
+    reference = np.eye(3)[np.argmin(np.abs(tangents.sum(axis=0)))]
+    side = cross3(tangents, reference)
+    side /= np.linalg.norm(side, axis=1, keepdims=True)
+    other = cross3(tangents, side)
     angles = np.linspace(0.0, 2.0 * np.pi, sides, endpoint=False)
-    rings = []
-    for i in range(n):
-        side = side - tangents[i] * np.dot(side, tangents[i])
-        side /= np.linalg.norm(side)
-        other = np.cross(tangents[i], side)
-        offsets = np.outer(np.cos(angles), side) + np.outer(np.sin(angles), other)
-        rings.append(points[i] + radii[i] * offsets)
-    vertices = np.concatenate([np.concatenate(rings), points[[0, -1]]])
+    offsets = (
+        np.cos(angles)[None, :, None] * side[:, None, :]
+        + np.sin(angles)[None, :, None] * other[:, None, :]
+    )
+    rings = points[:, None, :] + radii[:, None, None] * offsets
+    vertices = np.concatenate([rings.reshape(-1, 3), points[[0, -1]]])
     j = np.arange(sides)
-    faces = []
-    for i in range(n - 1):
-        a, b = i * sides + j, i * sides + (j + 1) % sides
-        c, d = a + sides, b + sides
-        faces += [np.stack([a, b, d], 1), np.stack([a, d, c], 1)]
+    i = np.arange(n - 1)[:, None]
+    a, b = i * sides + j, i * sides + (j + 1) % sides
+    c, d = a + sides, b + sides
     start, end = n * sides, n * sides + 1
-    faces.append(np.stack([np.full(sides, start), (j + 1) % sides, j], 1))
     last = (n - 1) * sides
-    faces.append(np.stack([np.full(sides, end), last + j, last + (j + 1) % sides], 1))
-    faces = np.concatenate(faces).astype(np.int64)
+    faces = np.concatenate(
+        [
+            np.stack([a, b, d], -1).reshape(-1, 3),
+            np.stack([a, d, c], -1).reshape(-1, 3),
+            np.stack([np.full(sides, start), (j + 1) % sides, j], 1),
+            np.stack([np.full(sides, end), last + j, last + (j + 1) % sides], 1),
+        ]
+    ).astype(np.int64)
     return Part(vertices, faces, _uniform_colours(len(faces), colour))
 
 

@@ -150,7 +150,7 @@ class Renderer:
             if len(on):
                 albedo[on] = texture.lookup(origin + rays[on, 3:] * depth[on, None])
         underside = np.flatnonzero(back & (kinds == int(Kind.LEAF)))
-        albedo[underside] = albedo[underside] * 1.1 + np.array([0.03, 0.04, 0.02], np.float32)
+        albedo[underside] = albedo[underside] * 1.05 + np.array([0.02, 0.03, 0.01], np.float32)
 
         sun = np.clip(np.einsum("ij,j->i", normals, self._sun), 0.0, None)
         light = 0.24 + 0.16 * normals[:, 2] + 0.38 * sun + 0.25 * shade_facing
