@@ -110,3 +110,22 @@ def test_shipped_priors_are_small_and_give_plausible_sdf(species):
     sdf, _, _ = prior.decoder.sdf_and_jacobians(points, latent)
     assert sdf[0] < 0, "the origin lies inside a typical fruit"
     assert (sdf[1:] > 0).all(), "the edge of the bounding sphere lies outside"
+
+
+def test_prior_list_command_shows_shipped_priors(capsys):
+    import json
+
+    from fruitmap.cli.main import main
+
+    assert main(["prior", "list", "--json"]) == 0
+    rows = {row["name"]: row for row in json.loads(capsys.readouterr().out)}
+    assert set(shipped_priors()) <= set(rows)
+    for row in rows.values():
+        assert row["training"]["shapes"] >= 100 and row["latent_size"] == 32
+
+
+def test_prior_eval_command_rejects_unknown_prior(capsys):
+    from fruitmap.cli.main import main
+
+    assert main(["prior", "eval", "no_such_prior", "--count", "1"]) == 1
+    assert "UNKNOWN_PRIOR" in capsys.readouterr().err
