@@ -37,7 +37,7 @@ class LmSettings:
     max_iterations: int = 50
     huber_start_iteration: int = 2  # robust weights from this iteration on (reference: 2)
     gradient_tolerance: float = 1e-10  # on max |g|, in cost units per parameter unit
-    relative_decrease_tolerance: float = 1e-4
+    relative_decrease_tolerance: float = 1e-3
     max_damping: float = 1e8
 
 
@@ -112,6 +112,7 @@ def solve(
     status = LmStatus.MAX_ITERATIONS
     accepted = 0
     iteration = 0
+    stalls = 0
     while iteration < settings.max_iterations:
         if stop_check is not None:
             stop_check()
@@ -120,6 +121,17 @@ def solve(
         cost, _ = _cost(lin, valid, robust)
         if not history or history[-1] != cost:
             history.append(cost)
+            # Each linearisation may drop or keep different rows (occlusion) and re-weight them,
+            # so a step that lowers the cost of the old rows can leave the new cost where it
+            # was: two fresh linearisations in a row without a relative gain mean a plateau.
+            if len(history) >= 2:
+                gained = history[-1] < (1.0 - settings.relative_decrease_tolerance) * min(
+                    history[:-1]
+                )
+                stalls = 0 if gained else stalls + 1
+                if stalls >= 2:
+                    status = LmStatus.CONVERGED_COST
+                    break
         p = np.where(valid, w, 0.0) * (huber_weights(r, tau) if robust else 1.0)
         H = J.T @ (p[:, None] * J)
         g = J.T @ (p * r)

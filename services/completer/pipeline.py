@@ -118,11 +118,13 @@ def _complete(
 
     # 1. Initialisation: cleaned points, box-based pose, mean latent, rotation hypotheses.
     cameras = np.array([np.asarray(v.T_world_camera)[:3, 3] for v in inp.views]).reshape(-1, 3)
+    bounds = plausibility.bounds_for(info.height_range_m, mean_shape_extent(prior).height_m)
     guess = initial_guess(
         np.asarray(inp.points_world, dtype=np.float64),
         cameras,
         prior,
         cluster_eps_m=params.cluster_eps_m,
+        scale_range=bounds.scale_range,
     )
     points = guess.points_world
     if len(points) > params.surface_points:
@@ -181,7 +183,7 @@ def _complete(
     # 3. Plausibility, then the mesh in the world frame.
     T_world_object = sim3.inverse(fit.state.T_object_world)
     scale, _, _ = sim3.split(T_world_object)
-    reasons = plausibility.check(T_world_object, plausibility.PlausibilityBounds())
+    reasons = plausibility.check(T_world_object, bounds)
     resolution = params.mesh_resolution_m or info.mesh_resolution_m
     mesh = mesh_from_sdf(
         decoder,

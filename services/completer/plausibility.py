@@ -1,9 +1,12 @@
 """Plausibility of a fitted pose: a result outside these bounds is reported, never hidden.
 
-Bounds from the reference implementation's outlier rejection (design brief Sec. 3): the scale of
-T_world_object (the prior's shapes are metric, so scale 1 means "as large as the prior's shape")
-within [0.5, 1.25], and the fruit's +z (towards the peduncle) tilted at most 60 degrees from
-world up; a larger tilt means a pitch or roll beyond 60 degrees.
+The reference implementation rejects a scale outside [0.5, 1.25] and a pitch or roll beyond 60
+degrees (design brief Sec. 3). Our priors are metric and their latent codes carry size too, so the
+Sim(3) scale is "size relative to the prior's mean shape", and the fitted regulariser pushes the
+size into it: the plausible range is the species' height range (fruitmap.species) divided by the
+mean shape's height, widened by 15 % on each side (sweet pepper: about 0.57-1.53; strawberry
+about 0.51-1.73; the reference's fixed [0.5, 1.25] rejected a third of our large but correct
+peppers). Tilt: the fruit's +z (towards the peduncle) at most 60 degrees from world up.
 """
 
 from __future__ import annotations
@@ -19,6 +22,12 @@ from fruitmap.geometry import sim3
 class PlausibilityBounds:
     scale_range: tuple[float, float] = (0.5, 1.25)
     max_tilt_deg: float = 60.0
+
+
+def bounds_for(height_range_m: tuple[float, float], mean_height_m: float) -> PlausibilityBounds:
+    """Scale bounds from the species' height range against the prior's mean shape height."""
+    low, high = height_range_m
+    return PlausibilityBounds(scale_range=(0.85 * low / mean_height_m, 1.15 * high / mean_height_m))
 
 
 def tilt_deg(T_world_object: np.ndarray) -> float:

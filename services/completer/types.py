@@ -59,8 +59,9 @@ class CompletionParams:
     # Pixels around the mask's bounding box where background pixels are drawn (reference: 20).
     background_padding_px: int = 20
     cluster_eps_m: float = 0.01
-    # LM stops when an accepted step lowers the cost by less than this fraction.
-    relative_decrease_tolerance: float = 1e-4
+    # LM stops when an accepted step lowers the cost by less than this fraction, or when two
+    # linearisations in a row gain less than it over the best cost so far.
+    relative_decrease_tolerance: float = 1e-3
 
 
 class CompletionStatus(enum.Enum):
