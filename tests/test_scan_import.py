@@ -172,3 +172,24 @@ def test_folder_import(tmp_path):
     with pytest.raises(InvalidArgumentError) as error:
         import_scan_folder(empty_dir)
     assert error.value.reason == "NO_SCANS"
+
+
+def test_cli_writes_object_frame_meshes(tmp_path):
+    import json
+
+    from fruitmap.cli.main import main
+
+    scans, out = tmp_path / "scans", tmp_path / "out"
+    scans.mkdir()
+    berry = generate_fruit("strawberry", 6)
+    berry.apply_scale(1000.0)  # a scan in millimetres
+    _write(berry, scans / "berry.stl")
+    assert main(["scans", "import", str(scans), "--out", str(out), "--up-axis", "z"]) == 0
+    record = json.loads((out / "scans.json").read_text())[0]
+    assert record["unit_scale_m"] == 1e-3 and record["mesh"] == "berry.ply"
+    mesh = trimesh.load(out / "berry.ply", process=False)
+    original = generate_fruit("strawberry", 6)
+    # Same up axis, so the same height; the turn about z follows the principal axes.
+    assert mesh.extents[2] == pytest.approx(original.extents[2], abs=1e-6)
+    assert mesh.volume == pytest.approx(original.volume, rel=1e-5)
+    assert main(["scans", "import", str(tmp_path / "missing"), "--out", str(out)]) != 0

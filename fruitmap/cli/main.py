@@ -19,6 +19,7 @@ COMMAND_MODULES = [
     "fruitmap.cli.synth",
     "fruitmap.cli.demo",
     "fruitmap.cli.prior",
+    "fruitmap.cli.scans",
 ]
 
 

@@ -76,46 +76,44 @@ def _heavier_side(mesh: trimesh.Trimesh, axis: np.ndarray) -> float:
     return 1.0 if float(mesh.center_mass @ axis) >= middle else -1.0
 
 
-def _surface_points(mesh: trimesh.Trimesh) -> tuple[np.ndarray, np.ndarray]:
-    """Face centroids relative to their area-weighted mean, divided by their RMS, and weights."""
+def _third_moments(mesh: trimesh.Trimesh) -> np.ndarray:
+    """Tensor T_ijk = E[p_i p_j p_k] of the face centroids p (area-weighted, centred, divided by
+    their RMS radius): the skewness along u is then a cubic form in u, cheap for any u."""
     weights = mesh.area_faces / mesh.area
     points = mesh.triangles_center - weights @ mesh.triangles_center
-    return points / np.sqrt(weights @ (points**2).sum(axis=1)), weights
+    points = points / np.sqrt(weights @ (points**2).sum(axis=1))
+    return np.einsum("n,ni,nj,nk->ijk", weights, points, points, points)
 
 
-def _skewness(points: np.ndarray, weights: np.ndarray, u: np.ndarray) -> float:
-    """Minus the third moment along u: positive when the surface crowds at the +u end."""
-    return float(-(weights @ (points @ u) ** 3))
+def _skewness(moments: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """Minus the third moment along u (..., 3): positive when the surface crowds at the +u end."""
+    return -np.einsum("ijk,...i,...j,...k->...", moments, u, u, u)
 
 
-def _max_skew_direction(points: np.ndarray, weights: np.ndarray) -> np.ndarray:
-    """The unit u maximising the skewness: best of 642 directions (about 8 degrees apart), then
+def _max_skew_direction(moments: np.ndarray) -> np.ndarray:
+    """The unit u maximising the skewness: best of 2562 directions (about 4 degrees apart), then
     refined by the higher-order power iteration u <- grad / |grad| (kept while it improves)."""
-    directions, _ = unit_directions(3)
-    # In chunks of directions: points x directions at once would be hundreds of MB.
-    skew = np.concatenate(
-        [-(((points @ d.T) ** 3).T @ weights) for d in np.array_split(directions, 4)]
-    )
-    u = directions[np.argmax(skew)]
+    directions, _ = unit_directions()
+    u = directions[np.argmax(_skewness(moments, directions))]
     for _ in range(30):
-        gradient = -(weights * (points @ u) ** 2) @ points
+        gradient = -np.einsum("ijk,j,k->i", moments, u, u)
         candidate = gradient / np.linalg.norm(gradient)
-        if _skewness(points, weights, candidate) <= _skewness(points, weights, u):
+        if _skewness(moments, candidate) <= _skewness(moments, u):
             break
         u = candidate
     return u
 
 
 def _automatic_up(mesh: trimesh.Trimesh) -> tuple[np.ndarray, str]:
-    points, weights = _surface_points(mesh)
+    third = _third_moments(mesh)
     moments = np.asarray(mesh.principal_inertia_components, dtype=np.float64)
     order = np.argsort(moments)
     i1, i2, i3 = moments[order]
     if (i2 - i1) / i3 >= ELONGATED_CONFIDENCE:
         axis = np.asarray(mesh.principal_inertia_vectors, dtype=np.float64)[order[0]]
         axis = axis / np.linalg.norm(axis)
-        return (axis if _skewness(points, weights, axis) >= 0.0 else -axis), "inertia"
-    return _max_skew_direction(points, weights), "skew"
+        return (axis if _skewness(third, axis) >= 0.0 else -axis), "inertia"
+    return _max_skew_direction(third), "skew"
 
 
 def _rotation_up(up: np.ndarray, mesh: trimesh.Trimesh) -> np.ndarray:
@@ -142,7 +140,7 @@ def find_scan_frame(
         up, source, confidence = named_axis(up_axis), "given", 1.0
     else:
         up, source = _automatic_up(mesh)
-        confidence = _skewness(*_surface_points(mesh), up)
+        confidence = float(_skewness(_third_moments(mesh), up))
         if stem_end == "narrow":
             up = -up
     R_object_scan = _rotation_up(up, mesh)

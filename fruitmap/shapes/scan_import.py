@@ -1,5 +1,5 @@
-"""Import real fruit scans (PLY / OBJ / STL) into the object frame: metres, +z to the peduncle,
-bounding-box centre at the origin.
+"""Import real fruit scans (PLY / OBJ / STL / OFF) into the object frame: metres, +z to the
+peduncle, bounding-box centre at the origin.
 
 Steps: load -> reject empty or degenerate meshes -> repair if open (merge vertices, drop
 degenerate and duplicate faces, fill holes, fix winding and normals) -> units -> axis and centre
@@ -26,7 +26,7 @@ from fruitmap.shapes.scan_frame import AMBIGUOUS_AXIS_CONFIDENCE, find_scan_fram
 
 log = logging.getLogger(__name__)
 
-SCAN_SUFFIXES = (".ply", ".obj", ".stl")
+SCAN_SUFFIXES = (".ply", ".obj", ".stl", ".off")
 UNIT_SCALES_M = {"m": 1.0, "mm": 1e-3}
 PLAUSIBLE_EXTENT_M = (0.005, 0.5)
 # Thinnest extent relative to the largest below which a scan is a sheet, not a fruit.
@@ -165,7 +165,7 @@ def import_scan(
 def import_scan_folder(
     folder: str | Path, units: str = "auto", up_axis: str | None = None, stem_end: str = "wide"
 ) -> list[tuple[Path, trimesh.Trimesh]]:
-    """Every scan (PLY / OBJ / STL, sorted by name) in `folder`, imported by `import_scan`.
+    """Every scan (PLY / OBJ / STL / OFF, sorted by name) in `folder`, imported by `import_scan`.
 
     The first bad scan stops the import with its error, which names the file.
     """
