@@ -327,3 +327,12 @@ def test_segmenter_model_labels():
                 seen_changed |= diff > 0
                 assert diff < 0.35 * np.sum(true_ids == fruit_id)
     assert seen_fp and seen_changed
+
+
+def test_montage_picture(pepper, tmp_path):
+    out = tmp_path / "montage.png"
+    assert main(["montage", "--dataset", str(pepper.folder), "--out", str(out), "--frames", "2",
+                 "--scale", "0.5"]) == 0  # fmt: skip
+    image = cv2.imread(str(out))
+    # Two rows of RGB | depth | instances with 6 px gaps, halved.
+    assert image.shape[:2] == (round((2 * 480 + 6) / 2), round((3 * 640 + 12) / 2))

@@ -45,6 +45,9 @@ def register(subparsers) -> None:
     montage.add_argument(
         "--frames", type=int, default=3, help="how many frames, evenly spaced (default 3)"
     )
+    montage.add_argument(
+        "--scale", type=float, default=1.0, help="resize factor of the picture (default 1)"
+    )
     montage.set_defaults(func=_run_montage)
 
 
@@ -75,6 +78,6 @@ def _run_montage(args: argparse.Namespace) -> int:
     from fruitmap.sequence import Sequence
     from fruitmap.synth.montage import write_montage
 
-    write_montage(Sequence(args.dataset), args.out, n_frames=args.frames)
+    write_montage(Sequence(args.dataset), args.out, n_frames=args.frames, scale=args.scale)
     print(f"wrote {args.out}")
     return 0

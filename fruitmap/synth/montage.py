@@ -39,11 +39,14 @@ def instance_image(labels: np.ndarray, color: np.ndarray) -> np.ndarray:
     return out
 
 
-def write_montage(seq: Sequence, out: str | Path, n_frames: int = 3) -> None:
+def write_montage(seq: Sequence, out: str | Path, n_frames: int = 3, scale: float = 1.0) -> None:
+    """Write `n_frames` evenly spaced frames as RGB | depth | instances rows, resized by `scale`."""
     import cv2
 
     if n_frames < 1:
         raise InvalidArgumentError("--frames must be >= 1", reason="BAD_ARG")
+    if not 0.05 <= scale <= 1.0:
+        raise InvalidArgumentError("--scale must be in [0.05, 1]", reason="BAD_ARG")
     indices = np.unique(np.linspace(0, len(seq) - 1, n_frames).round().astype(int))
     rows = []
     for index in indices:
@@ -57,6 +60,9 @@ def write_montage(seq: Sequence, out: str | Path, n_frames: int = 3) -> None:
         )  # fmt: skip
         rows.append(np.full((6, rows[-1].shape[1], 3), 255, np.uint8))
     image = np.concatenate(rows[:-1], axis=0)
+    if scale != 1.0:
+        size = (round(image.shape[1] * scale), round(image.shape[0] * scale))
+        image = cv2.resize(image, size, interpolation=cv2.INTER_AREA)
     Path(out).parent.mkdir(parents=True, exist_ok=True)
     if not cv2.imwrite(str(out), cv2.cvtColor(image, cv2.COLOR_RGB2BGR)):
         raise InvalidArgumentError(f"could not write {out}", reason="IO_ERROR")

@@ -194,7 +194,7 @@ def strawberry_leaf(
     for _ in range(tries):
         azimuth = rng.uniform(0.0, 2.0 * np.pi)
         length = rng.uniform(*profile.petiole_length_m)
-        if -np.sin(azimuth) > 0.3 and rng.uniform() < 0.55:
+        if -np.sin(azimuth) > 0.3 and rng.uniform() < 0.8:
             x = crown[0] + np.cos(azimuth) * 0.06
             rim = np.array([x, edge_y - 0.01, top + 0.03])
             tip = np.array(

@@ -350,7 +350,7 @@ def build_scene(
             for crown in crowns:
                 crown_axis = crown + np.array([[0.0, 0.0, -0.01], [0.0, 0.0, 0.025]])
                 stems.append(tube(crown_axis, 0.012, (0.30, 0.32, 0.15)))
-                n_leaves = int(rng.integers(8, 13))
+                n_leaves = int(rng.integers(10, 15))
                 leaves += [
                     plants.strawberry_leaf(crown, profile, rng, blocked) for _ in range(n_leaves)
                 ]
