@@ -112,7 +112,8 @@ def load_fruit_meshes(mesh_dir: str | Path) -> list[tuple[trimesh.Trimesh, str]]
         if np.linalg.norm(centre) > 0.1 * extent:
             raise InvalidArgumentError(
                 f"{path}: bounding-box centre {np.round(centre, 4).tolist()} is not at the origin; "
-                "meshes must be in the object frame",
+                "meshes must be in the object frame (`fruitmap scans import` brings raw scans "
+                "there)",
                 reason="BAD_MESH",
             )
         meshes.append((mesh, str(path)))
