@@ -63,7 +63,7 @@ def register(subparsers) -> None:
     parser.add_argument(
         "--prior", action="append", default=[], help="prior file to use for its species"
     )
-    parser.add_argument("--out", default="bench_out/completer", help="output folder")
+    parser.add_argument("--out", default="out/bench/completer", help="output folder")
     parser.set_defaults(func=run)
 
 
