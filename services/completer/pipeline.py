@@ -103,7 +103,7 @@ def complete(
         from threadpoolctl import threadpool_limits
     except ImportError:  # pragma: no cover - threadpoolctl is a dependency
         return _complete(inp, prior, stop_check=stop_check, device=device)
-    with threadpool_limits(limits={"openblas": 1}):
+    with threadpool_limits(limits=1, user_api="blas"):
         return _complete(inp, prior, stop_check=stop_check, device=device)
 
 
@@ -115,6 +115,12 @@ def _complete(
     info = species_info(inp.species)
     decoder = _decoder_on(prior, device)
     rng = np.random.default_rng(params.seed)
+    uses_views = bool(inp.views) and (params.use_depth_term or params.use_mask_term)
+    if not (params.use_surface_term or params.use_latent_term or uses_views):
+        raise FittingError(
+            "every loss term is switched off (or only rendering terms without views)",
+            reason="NO_TERMS",
+        )
 
     # 1. Initialisation: cleaned points, box-based pose, mean latent, rotation hypotheses.
     cameras = np.array([np.asarray(v.T_world_camera)[:3, 3] for v in inp.views]).reshape(-1, 3)
@@ -168,8 +174,6 @@ def _complete(
             blocks.append(render_block)
     if params.use_latent_term:
         blocks.append(LatentBlock(prior.latent_size, weight=params.latent_weight))
-    if not blocks:
-        raise FittingError("every loss term is switched off", reason="NO_TERMS")
     problem = CompletionProblem(decoder, blocks)
     settings = lm.LmSettings(
         initial_damping=params.damping,
