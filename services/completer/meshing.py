@@ -1,11 +1,13 @@
 """The completed mesh: marching cubes on the SDF over +-R, decoded only near the surface.
 
 A dense grid at 2 mm over +-8 cm is 81^3 = 531k decoder queries; most are far from the surface.
-So the grid is decoded coarsely first (every `coarse_factor`-th node), and a coarse cell is
-refined only where the zero level set may pass through it: where some corner has
-|SDF| <= 1.5 x the cell diagonal (an SDF changes at most by the distance travelled). Fine nodes
-of the other cells keep the sign of their coarse cell (every corner there has the same sign), so
-marching cubes finds exactly the crossings of the fully decoded grid.
+So the grid is decoded coarsely first (every `coarse_factor`-th node), and only the coarse cells
+whose corners change sign, plus `dilation_cells` rings of neighbours, are decoded finely. (A
+distance bound cannot prune more here: the priors' SDF is only a few mm deep inside the fruit.)
+Fine nodes of the other cells keep their coarse cell's sign, so they add no crossing. A surface
+part that no coarse node straddles and that lies more than a ring away from a straddled cell (a
+separate blob thinner than the coarse step) would be missed; the tests compare with the dense
+grid.
 """
 
 from __future__ import annotations
@@ -38,8 +40,10 @@ def mesh_from_sdf(
     clamp_m: float,
     resolution_m: float,
     coarse_factor: int = 4,
+    dilation_cells: int = 1,
 ) -> trimesh.Trimesh:
     """Zero level set of the decoder's SDF for `latent` on a grid over +-radius_m (object frame)."""
+    from scipy.ndimage import binary_dilation
     from skimage.measure import marching_cubes
 
     if not resolution_m > 0:
@@ -59,16 +63,17 @@ def mesh_from_sdf(
     coarse = evaluate_sdf_values(decoder, coarse_nodes.reshape(-1, 3), latent)
     coarse = coarse.reshape((coarse_count,) * 3)
 
-    # Cells whose corners may straddle the surface (the min over the 8 corners of |SDF|).
-    corner_min = np.abs(coarse)
+    # Cells whose corners change sign, and their neighbours (thin features next to the surface,
+    # such as a stem cavity, that the coarse nodes straddle without a sign change).
+    corner_min, corner_max = coarse.copy(), coarse.copy()
     for a in range(3):
-        index = [slice(None)] * 3
-        index[a] = slice(1, None)
-        other = [slice(None)] * 3
-        other[a] = slice(None, -1)
-        corner_min = np.minimum(corner_min[tuple(other)], corner_min[tuple(index)])
-    diagonal = np.sqrt(3.0) * resolution_m * f
-    refine = corner_min <= 1.5 * diagonal  # (coarse_count - 1)^3 cells
+        high = [slice(None)] * 3
+        high[a] = slice(1, None)
+        low = [slice(None)] * 3
+        low[a] = slice(None, -1)
+        corner_min = np.minimum(corner_min[tuple(low)], corner_min[tuple(high)])
+        corner_max = np.maximum(corner_max[tuple(low)], corner_max[tuple(high)])
+    refine = binary_dilation((corner_min <= 0.0) & (corner_max >= 0.0), iterations=dilation_cells)
     fine_mask = np.repeat(np.repeat(np.repeat(refine, f, 0), f, 1), f, 2)
     fine_mask = np.pad(fine_mask, ((0, 1),) * 3)
     fine_mask = _dilate_up(fine_mask)

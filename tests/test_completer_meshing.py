@@ -1,0 +1,43 @@
+"""Coarse-to-fine meshing gives exactly the dense grid's marching-cubes mesh, in less time."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from fruitmap.completer.meshing import mesh_from_sdf
+from fruitmap.errors import FittingError
+from fruitmap.priors.meshing import mesh_from_latent
+from fruitmap.priors.prior import load_prior
+
+
+@pytest.mark.parametrize("species", ["sweet_pepper", "strawberry"])
+def test_same_mesh_as_the_dense_grid(species: str) -> None:
+    prior = load_prior(species)
+    resolution = prior.radius_bound_m / 20.0
+    for latent in (prior.latent_mean, prior.training_latents[7]):
+        dense = mesh_from_latent(prior, latent, resolution)
+        sparse = mesh_from_sdf(
+            prior.decoder,
+            latent,
+            radius_m=prior.radius_bound_m,
+            clamp_m=prior.clamp_distance_m,
+            resolution_m=resolution,
+        )
+        assert len(sparse.vertices) == len(dense.vertices) > 100
+        np.testing.assert_allclose(
+            np.sort(sparse.vertices, axis=0), np.sort(dense.vertices, axis=0), atol=1e-9
+        )
+        assert sparse.is_watertight and sparse.volume > 0
+
+
+def test_empty_shape_is_a_fitting_error() -> None:
+    prior = load_prior("strawberry")
+
+    class Outside:
+        def sdf_and_jacobians(self, points, latent):
+            n = len(points)
+            return np.full(n, 0.05), np.zeros((n, 3)), np.zeros((n, 32))
+
+    with pytest.raises(FittingError):
+        mesh_from_sdf(Outside(), prior.latent_mean, radius_m=0.04, clamp_m=0.05, resolution_m=0.004)
