@@ -35,6 +35,9 @@ FAR_RANGE = 0.8
 # ahead of a sample with SDF v are free space (o < e^-8 = 3e-4) and are not decoded.
 FREE_MARGIN_SIGMAS = 8.0
 SKIP_SAFETY = 0.9
+# A ray stops once less than this fraction of it passes: the rest changes the rendered mask by
+# less than 1e-4 and the depth by less than 1e-4 of the sampling range.
+OPAQUE_TRANSMITTANCE = 1e-4
 
 
 @dataclass
@@ -136,7 +139,7 @@ class RenderBlock:
       radius bound) are decoded, the rest are free space (SDF = clamp distance);
     - with `trace`, each ray is decoded front to back like sphere tracing: an SDF value v lets
       the samples closer than 0.9 (v - 8 sigma) ahead be skipped (the SDF changes at most by the
-      distance, and o < e^-8 there), and a ray stops once its transmittance is < 1e-6;
+      distance, and o < e^-8 there), and a ray stops once its transmittance is < 1e-4;
     - Jacobians are decoded only at samples whose derivative coefficient is at least
       `jacobian_tolerance` x the largest one (the others change a Jacobian row by less).
     """
@@ -242,7 +245,7 @@ class RenderBlock:
                 np.int64
             )
             following = k + 1 + skip
-            opaque = transmittance[rays] < 1e-6
+            opaque = transmittance[rays] < OPAQUE_TRANSMITTANCE
             done = opaque | (following >= N)
             done |= ~inside[rays, np.minimum(following, N - 1)]
             # Behind an opaque point nothing is seen: treat the rest of the ray as inside.
