@@ -116,7 +116,9 @@ def _plot(report: dict, path: Path) -> None:
         ("chamfer (mm)", "rotation error (deg)", "translation error (mm)"),
         strict=True,
     ):
-        axis.bar([str(r["gt_id"]) for r in rows], [r[key] for r in rows], color="#4a7d3b")
+        positions = np.arange(len(rows))
+        axis.bar(positions, [r[key] for r in rows], color="#4a7d3b")
+        axis.set_xticks(positions, [str(r["gt_id"]) for r in rows])
         axis.set_title(label)
         axis.set_xlabel("true fruit id")
     figure.tight_layout()
