@@ -1,0 +1,58 @@
+"""Initialisation: DBSCAN clean-up, centre pushed away from the cameras, tilt hypotheses."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from fruitmap.completer.initialisation import initial_guess, largest_cluster, tilt_hypotheses
+from fruitmap.errors import FittingError
+from fruitmap.priors.prior import load_prior
+
+
+def _hemisphere(rng: np.random.Generator, centre, radius: float, n: int) -> np.ndarray:
+    """Points on the half of a sphere that faces -y (a camera in the aisle at y < 0)."""
+    d = rng.normal(size=(n, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    d[:, 1] = -np.abs(d[:, 1])
+    return np.asarray(centre) + radius * d
+
+
+def test_largest_cluster_drops_outliers_and_a_smaller_blob() -> None:
+    rng = np.random.default_rng(0)
+    fruit = _hemisphere(rng, [0, 0, 1], 0.04, 3000)
+    leaf = _hemisphere(rng, [0.2, 0, 1], 0.01, 200)
+    noise = rng.uniform(-1, 1, size=(20, 3)) + np.array([0.0, 0.0, 3.0])
+    keep = largest_cluster(np.vstack([fruit, leaf, noise]))
+    assert set(keep) == set(range(3000))
+
+
+def test_no_cluster_is_a_fitting_error() -> None:
+    with pytest.raises(FittingError):
+        largest_cluster(np.arange(30, dtype=float).reshape(10, 3))
+
+
+def test_centre_is_pushed_away_from_the_camera() -> None:
+    prior = load_prior("sweet_pepper")
+    rng = np.random.default_rng(1)
+    centre = np.array([0.1, 0.0, 1.2])
+    points = _hemisphere(rng, centre, 0.04, 3000)
+    guess = initial_guess(points, np.array([[0.1, -0.5, 1.2]]), prior)
+    estimated = guess.T_world_object[:3, 3]
+    # The visible half alone has its box centre 2 cm in front of the true centre.
+    assert abs(estimated[1] - centre[1]) < 0.006
+    assert np.linalg.norm(estimated[[0, 2]] - centre[[0, 2]]) < 0.004
+    np.testing.assert_allclose(guess.view_direction, [0, 1, 0], atol=5e-3)
+    np.testing.assert_allclose(guess.latent, prior.latent_mean)
+
+
+def test_tilt_hypotheses_are_rotations_tilted_as_asked() -> None:
+    rotations = tilt_hypotheses(np.array([0.0, 1.0, 0.0]), 5, tilt_deg=30.0)
+    assert len(rotations) == 5
+    np.testing.assert_allclose(rotations[0], np.eye(3))
+    for R in rotations:
+        np.testing.assert_allclose(R @ R.T, np.eye(3), atol=1e-12)
+    tilts = [np.degrees(np.arccos(R[2, 2])) for R in rotations[1:]]
+    np.testing.assert_allclose(tilts, 30.0, atol=1e-9)
+    # The first tilted one leans +z towards the viewing direction (away from the camera).
+    assert rotations[1][1, 2] > 0.4
