@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -57,7 +59,7 @@ def test_converges_to_the_least_squares_optimum_from_far() -> None:
     np.testing.assert_allclose(result.state, [2.0, -1.3], atol=5e-3)
     # Accepted steps never raise the cost.
     history = result.cost_history
-    assert all(b <= a + 1e-15 for a, b in zip(history, history[1:], strict=False))
+    assert all(b <= a + 1e-15 for a, b in itertools.pairwise(history))
 
 
 def test_rejected_steps_raise_the_damping() -> None:
