@@ -6,7 +6,8 @@ Unlike the reference implementation (fixed lambda, every step taken), a step is 
 when it lowers the robust cost, and lambda adapts to the gain ratio between the actual and the
 predicted decrease (Nielsen's rule; Madsen, Nielsen, Tingleff, "Methods for non-linear least
 squares problems", 2004, Sec. 3.2). Convergence: small gradient, small step, or small relative
-decrease of the cost; an iteration cap; a caller's stop check between iterations.
+decrease of the cost; an iteration cap; a caller's stop check between iterations. A problem may
+bound its parameters with `admissible(state)`: a step outside is rejected like a cost increase.
 """
 
 from __future__ import annotations
@@ -152,6 +153,15 @@ def solve(
             nu *= 2.0
             continue
         candidate = problem.retract(state, delta)
+        admissible = getattr(problem, "admissible", None)
+        if admissible is not None and not admissible(candidate):
+            # A bound on the parameters (e.g. a plausible scale): treat like a cost increase.
+            damping *= nu
+            nu *= 2.0
+            if damping > settings.max_damping:
+                status = LmStatus.NO_DESCENT
+                break
+            continue
         candidate_lin = problem.evaluate(candidate)
         evaluations += 1
         candidate_cost, _ = _cost(candidate_lin, valid, robust)

@@ -56,8 +56,26 @@ def _surface_blocks(points: np.ndarray, params: CompletionParams, latent_size: i
     return blocks
 
 
+def _admissible_region(guess, prior, bounds: plausibility.PlausibilityBounds):
+    """States the solver may visit: scale within the plausible range widened by 25 %, centre
+    within 0.75 R s of the initial centre. Without it a points-only fit of a shell seen from one
+    side can run away (scale -> large, the surface flattening onto the points)."""
+    low, high = bounds.scale_range
+    scale0, _, _ = sim3.split(guess.T_world_object)
+    centre0 = guess.T_world_object[:3, 3]
+    reach = 0.75 * prior.radius_bound_m * scale0
+
+    def admissible(state: FitState) -> bool:
+        T_world_object = sim3.inverse(state.T_object_world)
+        scale = float(np.linalg.det(T_world_object[:3, :3])) ** (1.0 / 3.0)
+        moved = float(np.linalg.norm(T_world_object[:3, 3] - centre0))
+        return 0.75 * low <= scale <= 1.25 * high and moved <= reach
+
+    return admissible
+
+
 def _best_hypothesis(
-    decoder, guess, prior, points: np.ndarray, params: CompletionParams, stop_check
+    decoder, guess, prior, points: np.ndarray, params: CompletionParams, stop_check, admissible
 ) -> FitState:
     """Fit each rotation hypothesis for a few points-only iterations; keep the lowest cost."""
     scale, _, _ = sim3.split(guess.T_world_object)
@@ -69,7 +87,9 @@ def _best_hypothesis(
         return start
     # A few hundred points are enough to rank the hypotheses.
     subset = points[:: max(1, len(points) // HYPOTHESIS_POINTS)]
-    problem = CompletionProblem(decoder, _surface_blocks(subset, params, prior.latent_size))
+    problem = CompletionProblem(
+        decoder, _surface_blocks(subset, params, prior.latent_size), admissible=admissible
+    )
     settings = lm.LmSettings(
         initial_damping=params.damping,
         max_iterations=params.hypothesis_iterations,
@@ -135,7 +155,8 @@ def _complete(
     points = guess.points_world
     if len(points) > params.surface_points:
         points = points[rng.choice(len(points), params.surface_points, replace=False)]
-    state = _best_hypothesis(decoder, guess, prior, points, params, stop_check)
+    admissible = _admissible_region(guess, prior, bounds)
+    state = _best_hypothesis(decoder, guess, prior, points, params, stop_check, admissible)
     t_initialised = time.perf_counter()
 
     # 2. Joint optimisation of pose and latent (paper Sec. III-C).
@@ -174,7 +195,7 @@ def _complete(
             blocks.append(render_block)
     if params.use_latent_term:
         blocks.append(LatentBlock(prior.latent_size, weight=params.latent_weight))
-    problem = CompletionProblem(decoder, blocks)
+    problem = CompletionProblem(decoder, blocks, admissible=admissible)
     settings = lm.LmSettings(
         initial_damping=params.damping,
         max_iterations=params.max_iterations,

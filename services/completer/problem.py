@@ -9,6 +9,7 @@ assume it: T_object_world <- exp(xi) T_object_world, z <- z + dz.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -56,10 +57,12 @@ class CompletionProblem:
         blocks: list[ResidualBlock],
         *,
         step_tolerances: StepTolerances | None = None,
+        admissible: Callable[[FitState], bool] | None = None,
     ):
         self.decoder = decoder
         self.blocks = blocks
         self.step_tolerances = step_tolerances or StepTolerances()
+        self._admissible = admissible
         self.decoded_values = 0
         self.decoded_jacobians = 0
         self._token = 0
@@ -100,6 +103,10 @@ class CompletionProblem:
         for term, jacobian in zip(lin.terms, jacobians, strict=True):
             term.jacobian = jacobian
         return lin
+
+    def admissible(self, state: FitState) -> bool:
+        """Whether the solver may step to `state` (all states without a bound)."""
+        return self._admissible is None or self._admissible(state)
 
     def retract(self, state: FitState, delta: np.ndarray) -> FitState:
         return FitState(
