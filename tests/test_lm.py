@@ -118,3 +118,15 @@ def test_stop_check_stops_within_one_iteration(error: type) -> None:
         lm.solve(problem, np.array([0.5, 0.5]), lm.LmSettings(max_iterations=100), stop_check)
     # Checked before every iteration: the third check comes after two iterations' evaluations.
     assert calls == [1, 2, 3]
+
+
+def test_steps_outside_the_admissible_region_are_rejected() -> None:
+    t, y = _data()
+
+    class Bounded(ExponentialFit):
+        def admissible(self, x: np.ndarray) -> bool:
+            return bool(x[0] <= 1.5)
+
+    result = lm.solve(Bounded(t, y), np.array([0.5, 0.5]), lm.LmSettings(max_iterations=100))
+    assert result.state[0] <= 1.5
+    assert result.status.converged
