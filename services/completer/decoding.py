@@ -30,9 +30,10 @@ class SdfSamples:
 def _decoder_tensor_kind(decoder: Any) -> tuple[Any, Any]:
     import torch
 
-    for tensor in list(decoder.parameters()) + list(decoder.buffers()):
-        return tensor.dtype, tensor.device
-    return torch.float32, torch.device("cpu")
+    tensor = next(iter(decoder.parameters()), None)
+    if tensor is None:
+        return torch.float32, torch.device("cpu")
+    return tensor.dtype, tensor.device
 
 
 def _to_numpy(value: Any) -> np.ndarray:
