@@ -124,7 +124,12 @@ def run(args) -> int:
         rows.append(row)
         print(json.dumps(rows[-1]), flush=True)
 
-    machine = f"{platform.machine()}, {os.cpu_count()} CPUs visible, {args.threads} torch threads"
+    # The load average says how much other work shared the CPUs while this ran.
+    load = os.getloadavg()[0]
+    machine = (
+        f"{platform.machine()}, {os.cpu_count()} CPUs visible, {args.threads} torch threads, "
+        f"1-min load average {load:.1f} at the end"
+    )
     report = {
         "date": datetime.now(UTC).isoformat(timespec="seconds"),
         "machine": machine,
