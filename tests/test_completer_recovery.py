@@ -4,9 +4,10 @@ The true shape is the shipped sweet-pepper prior's mean shape (decoded from its 
 code, so the prior represents it exactly and the paper's regulariser ||z||^2 barely penalises
 it); views are ray cast with Open3D at a known tilted Sim(3) pose.
 
-(With a single training code instead, norm ~0.5, the regulariser at the paper's weight costs more
-than all data terms together, so the fit prefers a code nearer the mean and puts the size into
-the scale: measured scale 0.86 for a true 1.05, chamfer 1.8 mm, F-score 0.98, +z error 8-10 deg.)
+(With a single training code instead, norm ~0.5, the regulariser at the paper's weight 0.0005
+costs more than all data terms together, so the fit prefers a code nearer the mean and puts the
+size into the scale: measured scale 0.86 for a true 1.05, chamfer 1.8 mm, F-score 0.98, +z error
+8-10 deg. See docs/completer.md on the default w_r = 0.0002.)
 """
 
 from __future__ import annotations
@@ -103,7 +104,7 @@ def test_recovers_known_shape_and_pose_from_clean_views(prior, scene) -> None:
     T_world_object, mesh_world, points, views = scene
     result = complete(CompletionInput("sweet_pepper", points, views, _params()), prior)
     assert result.status is CompletionStatus.CONVERGED, result.status_message
-    # Measured (2-core CPU): 0.8 deg, 0.5 mm, chamfer 1.65 mm (4 mm mesh), F 1.0, scale 0.97.
+    # Measured (2-core CPU): 0.6 deg, 0.24 mm, chamfer 1.63 mm (4 mm mesh), F 1.0, scale 0.99.
     assert metrics.rotation_error_deg(result.T_world_object, T_world_object) < 4.0
     assert metrics.translation_error_mm(result.T_world_object, T_world_object) < 2.0
     assert abs(result.scale / 1.05 - 1.0) < 0.1

@@ -30,7 +30,11 @@ class CompletionParams:
     surface_weight: float = 1.0
     depth_weight: float = 0.05
     mask_weight: float = 0.0002
-    latent_weight: float = 0.0005
+    # Paper: 0.0005. Our priors' training codes have norm ~0.5, and at 0.0005 ||z||^2 outweighs
+    # all data terms: measured on the benchmark cases (scripts/completer_latent_weight_study.py,
+    # docs/completer.md) 0.0002 is better for sweet pepper on every metric and equal for
+    # strawberry.
+    latent_weight: float = 0.0002
     max_iterations: int = 50
     surface_points: int = 2000
     foreground_pixels: int = 300
