@@ -204,6 +204,8 @@ def _complete(
     )
     fit = lm.solve(problem, state, settings, stop_check)
     t_optimised = time.perf_counter()
+    if stop_check is not None:
+        stop_check()  # the mesh costs about one more iteration: not for a request already gone
 
     # 3. Plausibility, then the mesh in the world frame.
     T_world_object = sim3.inverse(fit.state.T_object_world)
