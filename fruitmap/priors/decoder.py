@@ -22,7 +22,7 @@ from torch import Tensor, nn
 from fruitmap.errors import InvalidArgumentError
 
 # Rows per block of the fast path (see SdfDecoder.sdf_and_jacobians).
-_CHUNK_ROWS = 4096
+_CHUNK_ROWS = 8192
 
 ARCHITECTURE_KEYS = (
     "latent_size",
@@ -187,7 +187,7 @@ class SdfDecoder(nn.Module):
         d_x = points.new_empty(n, 3)
         d_z = points.new_empty(n, self.latent_size)
         # Chunks keep the (chunk, H) activations in cache: the element-wise steps, not the
-        # matrix products, dominate on CPU (measured: 4096 rows ~1.5x faster than 20k at once).
+        # matrix products, dominate on CPU (8192 rows was the best block size in a quick test).
         for start in range(0, n, _CHUNK_ROWS):
             stop = min(start + _CHUNK_ROWS, n)
             self._chunk(
