@@ -240,6 +240,7 @@ def run(args: argparse.Namespace) -> int:
             f"(variants: {', '.join(VARIANTS)})",
             reason="BAD_ARG",
         )
+    commit = _git_commit()  # now: the code and priors below are loaded at this commit
     torch.set_num_threads(args.threads)
     priors = _priors(species, args.prior, args.device)
     server = client = None
@@ -314,7 +315,7 @@ def run(args: argparse.Namespace) -> int:
         "command": "fruitmap bench completer " + _argv_text(args),
         "date_utc": datetime.now(UTC).strftime("%Y-%m-%d %H:%M"),
         "machine": f"{platform.machine()} {platform.processor() or ''}".strip(),
-        "git_commit": _git_commit(),
+        "git_commit": commit,
         "torch_threads": args.threads,
         "device": args.device,
         "duration_s": time.perf_counter() - started,
