@@ -22,7 +22,7 @@ from torch import Tensor, nn
 from fruitmap.errors import InvalidArgumentError
 
 # Rows per block of the fast path (see SdfDecoder.sdf_and_jacobians).
-_CHUNK_ROWS = 8192
+_CHUNK_ROWS = 4096
 
 ARCHITECTURE_KEYS = (
     "latent_size",
@@ -187,7 +187,7 @@ class SdfDecoder(nn.Module):
         d_x = points.new_empty(n, 3)
         d_z = points.new_empty(n, self.latent_size)
         # Chunks keep the (chunk, H) activations in cache: the element-wise steps, not the
-        # matrix products, dominate on CPU (8192 rows was the best block size in a quick test).
+        # matrix products, dominate on CPU (4096-row blocks were the fastest in quick tests).
         for start in range(0, n, _CHUNK_ROWS):
             stop = min(start + _CHUNK_ROWS, n)
             self._chunk(
@@ -197,7 +197,7 @@ class SdfDecoder(nn.Module):
 
     def _chunk(self, points: Tensor, folded: dict, sdf: Tensor, d_x: Tensor, d_z: Tensor) -> None:
         x = points / self.radius_bound_m
-        inactive: list[Tensor] = []
+        active: list[Tensor] = []
         h = x
         for index, layer in enumerate(self.hidden):
             if index == 0:
@@ -208,12 +208,9 @@ class SdfDecoder(nn.Module):
                 pre.addmm_(x, W_x.t())
             else:
                 pre = torch.addmm(layer.bias, h, layer.weight.t())
-            if d_x is None:
-                h = pre.clamp_min_(0.0)
-                continue
-            off = pre <= 0
-            h = pre.masked_fill_(off, 0.0)  # ReLU, keeping its mask for the backward pass
-            inactive.append(off)
+            h = pre.clamp_min_(0.0)  # ReLU in place; h > 0 marks the active units
+            if d_x is not None:
+                active.append(h)
         t = torch.tanh(torch.addmv(self.output.bias, h, self.output.weight[0]))
         torch.mul(t, self.clamp_distance_m, out=sdf)
         if d_x is None or d_z is None:
@@ -225,7 +222,8 @@ class SdfDecoder(nn.Module):
         d_x.zero_()
         d_z.zero_()
         for index in range(self.hidden_layers - 1, -1, -1):
-            g.masked_fill_(inactive[index], 0.0)
+            # ReLU backward in one op (as autograd does): g where the unit was active, else 0.
+            g = torch.ops.aten.threshold_backward(g, active[index], 0.0)
             if index == 0 or index == self.skip_layer:
                 W_h, W_x, W_z, _ = self._split(index)
                 d_x.addmm_(g, W_x)
