@@ -59,6 +59,7 @@ class ShapeExtent:
     height_m: float  # z extent
     centre: np.ndarray
     radius_m: float  # largest distance of the shape from the object origin
+    inside_points: np.ndarray  # (<= 64, 3) grid points inside the mean shape
 
 
 _EXTENT_CACHE: dict[int, tuple[object, ShapeExtent]] = {}
@@ -75,7 +76,10 @@ def _mean_extent(prior) -> ShapeExtent:
     step = axis[1] - axis[0]
     size = high - low + step
     radius = float(np.linalg.norm(axis[inside], axis=1).max()) + np.sqrt(3.0) * step
-    return ShapeExtent(float(max(size[0], size[1])), float(size[2]), 0.5 * (low + high), radius)
+    probes = axis[inside[:: max(1, len(inside) // 64)]]
+    return ShapeExtent(
+        float(max(size[0], size[1])), float(size[2]), 0.5 * (low + high), radius, probes
+    )
 
 
 def mean_shape_extent(prior) -> ShapeExtent:

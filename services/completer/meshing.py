@@ -50,7 +50,9 @@ def mesh_from_sdf(
         raise InvalidArgumentError(
             f"mesh resolution must be > 0, got {resolution_m}", reason="BAD_RESOLUTION"
         )
-    f = int(coarse_factor)
+    # The coarse step stays below R / 8 (a fruit spans several coarse cells), so that a whole
+    # small fruit cannot fall between coarse nodes.
+    f = max(1, min(int(coarse_factor), int(radius_m / 8.0 / resolution_m)))
     coarse_count = int(np.ceil(2 * radius_m / (resolution_m * f))) + 1
     count = (coarse_count - 1) * f + 1
     if count > 1024:
@@ -73,7 +75,18 @@ def mesh_from_sdf(
         low[a] = slice(None, -1)
         corner_min = np.minimum(corner_min[tuple(low)], corner_min[tuple(high)])
         corner_max = np.maximum(corner_max[tuple(low)], corner_max[tuple(high)])
-    refine = binary_dilation((corner_min <= 0.0) & (corner_max >= 0.0), iterations=dilation_cells)
+    straddled = (corner_min <= 0.0) & (corner_max >= 0.0)
+    if not straddled.any() and f > 1:
+        # No coarse node inside: the shape may be smaller than a coarse cell. Decode densely.
+        return mesh_from_sdf(
+            decoder,
+            latent,
+            radius_m=radius_m,
+            clamp_m=clamp_m,
+            resolution_m=resolution_m,
+            coarse_factor=1,
+        )
+    refine = binary_dilation(straddled, iterations=dilation_cells)
     fine_mask = np.repeat(np.repeat(np.repeat(refine, f, 0), f, 1), f, 2)
     fine_mask = np.pad(fine_mask, ((0, 1),) * 3)
     fine_mask = _dilate_up(fine_mask)

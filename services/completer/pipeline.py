@@ -12,6 +12,7 @@ import time
 import numpy as np
 
 from fruitmap.completer import lm, plausibility
+from fruitmap.completer.decoding import evaluate_sdf_values
 from fruitmap.completer.initialisation import (
     initial_guess,
     mean_shape_extent,
@@ -56,20 +57,26 @@ def _surface_blocks(points: np.ndarray, params: CompletionParams, latent_size: i
     return blocks
 
 
-def _admissible_region(guess, prior, bounds: plausibility.PlausibilityBounds):
+def _admissible_region(decoder, guess, prior, bounds: plausibility.PlausibilityBounds):
     """States the solver may visit: scale within the plausible range widened by 25 %, centre
-    within 0.75 R s of the initial centre. Without it a points-only fit of a shell seen from one
-    side can run away (scale -> large, the surface flattening onto the points)."""
+    within 0.75 R s of the initial centre, and a latent whose shape still contains a quarter of
+    64 points inside the mean shape (it has not collapsed). Without these a points-only fit of a
+    shell seen from one side can run away (scale -> large, the surface flattening onto the
+    points), and a weak prior can step to a latent without any surface."""
     low, high = bounds.scale_range
     scale0, _, _ = sim3.split(guess.T_world_object)
     centre0 = guess.T_world_object[:3, 3]
     reach = 0.75 * prior.radius_bound_m * scale0
+    probes = mean_shape_extent(prior).inside_points
 
     def admissible(state: FitState) -> bool:
         T_world_object = sim3.inverse(state.T_object_world)
         scale = float(np.linalg.det(T_world_object[:3, :3])) ** (1.0 / 3.0)
         moved = float(np.linalg.norm(T_world_object[:3, 3] - centre0))
-        return 0.75 * low <= scale <= 1.25 * high and moved <= reach
+        if not (0.75 * low <= scale <= 1.25 * high and moved <= reach):
+            return False
+        inside = evaluate_sdf_values(decoder, probes, state.latent) < 0.0
+        return bool(inside.mean() >= 0.25)
 
     return admissible
 
@@ -155,7 +162,7 @@ def _complete(
     points = guess.points_world
     if len(points) > params.surface_points:
         points = points[rng.choice(len(points), params.surface_points, replace=False)]
-    admissible = _admissible_region(guess, prior, bounds)
+    admissible = _admissible_region(decoder, guess, prior, bounds)
     state = _best_hypothesis(decoder, guess, prior, points, params, stop_check, admissible)
     t_initialised = time.perf_counter()
 
