@@ -30,10 +30,10 @@ def _cache(tmp_path, monkeypatch):
 
 def test_tiny_training_run_reduces_loss_and_gives_a_usable_prior(tmp_path):
     config = TrainingConfig(
-        epochs=40,
+        epochs=100,
         near_surface_samples=2000,
         uniform_samples=500,
-        points_per_shape=512,
+        points_per_shape=1024,
         shapes_per_batch=3,
         lr_decoder=3e-3,
         lr_latent=1e-2,
@@ -49,16 +49,16 @@ def test_tiny_training_run_reduces_loss_and_gives_a_usable_prior(tmp_path):
         progress=False,
         on_epoch=lambda epoch, loss: losses.append(loss),
     )
-    assert len(losses) == 40
+    assert len(losses) == 100
     assert np.mean(losses[-5:]) < 0.5 * np.mean(losses[:3]), losses
-    assert prior.training["shapes"] == 3 and prior.training["epochs"] == 40
+    assert prior.training["shapes"] == 3 and prior.training["epochs"] == 100
     assert prior.latent_mean.shape == (32,) and prior.latent_cov.shape == (32, 32)
 
     # The trained decoder describes the first ellipsoid: origin inside, bound outside.
     latent = torch.as_tensor(prior.training_latents[0])
     points = torch.tensor([[0.0, 0.0, 0.0], [0.0, 0.0, 0.038], [0.038, 0.0, 0.0]])
     sdf = prior.decoder.sdf(points, latent)
-    assert sdf[0] < 0 < sdf[1] and sdf[2] > 0
+    assert sdf[0] < 0 < sdf[1] and sdf[2] > 0, sdf
 
     # And survives a round trip through the file.
     loaded = type(prior).load(prior.save(tmp_path / "tiny.pt"))
