@@ -129,3 +129,17 @@ def test_prior_eval_command_rejects_unknown_prior(capsys):
 
     assert main(["prior", "eval", "no_such_prior", "--count", "1"]) == 1
     assert "UNKNOWN_PRIOR" in capsys.readouterr().err
+
+
+def test_prior_eval_command_fits_a_held_out_strawberry(tmp_path, capsys):
+    import json
+
+    from fruitmap.cli.main import main
+
+    out = tmp_path / "eval.json"
+    args = ["prior", "eval", "strawberry", "--count", "1", "--surface-only", "--json", str(out)]
+    assert main(args) == 0
+    result = json.loads(out.read_text())
+    assert result["count"] == 1 and result["seeds"] == "1000000..1000000"
+    assert result["mean"]["chamfer_mm"] < 1.0 and result["mean"]["fscore"] > 0.97
+    assert "chamfer (mm)" in capsys.readouterr().out
