@@ -126,10 +126,8 @@ def complete(
     # adds synchronisation, which on a busy 2-core machine cost up to 100x (measured: 8000 x 39
     # normal equations 360 ms with OpenBLAS threads vs 3 ms with one). The decoder's torch
     # threads are not affected (torch does not use numpy's OpenBLAS).
-    try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:  # pragma: no cover - threadpoolctl is a dependency
-        return _complete(inp, prior, stop_check=stop_check, device=device)
+    from threadpoolctl import threadpool_limits
+
     with threadpool_limits(limits=1, user_api="blas"):
         return _complete(inp, prior, stop_check=stop_check, device=device)
 
