@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from fruitmap.completer.types import CompletionInput, CompletionParams, ViewObservation
+from fruitmap.geometry.camera import pixel_directions
 
 SPECIES = "strawberry"
 SPHERE_RADIUS_M = 0.02
@@ -61,8 +62,8 @@ def sphere_view(eye: np.ndarray, size_px: int = 64, focal_px: float = 300.0) -> 
     """A crop centred on the sphere: analytic ray-sphere depth and mask."""
     T_world_camera = _look_at(eye, SPHERE_CENTRE)
     K = np.array([[focal_px, 0.0, size_px / 2], [0.0, focal_px, size_px / 2], [0.0, 0.0, 1.0]])
-    u, v = np.meshgrid(np.arange(size_px) + 0.5, np.arange(size_px) + 0.5)
-    rays = np.stack([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], np.ones_like(u)], -1)
+    u, v = np.meshgrid(np.arange(size_px), np.arange(size_px))
+    rays = pixel_directions(K, u, v)
     centre_camera = T_world_camera[:3, :3].T @ (SPHERE_CENTRE - eye)
     # |t r - c|^2 = R^2 for depth t along the unnormalised ray r (z = 1).
     a = np.sum(rays * rays, -1)

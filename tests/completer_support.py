@@ -6,6 +6,7 @@ import numpy as np
 import torch
 
 from fruitmap.completer.types import ViewObservation
+from fruitmap.geometry.camera import pixel_directions
 
 
 class SphereMlpDecoder(torch.nn.Module):
@@ -79,7 +80,7 @@ def sphere_view(
     """An analytic view of a sphere (depth and mask), for the Jacobian tests."""
     K = np.array([[f, 0.0, size / 2], [0.0, f, size / 2], [0.0, 0.0, 1.0]])
     v, u = np.mgrid[0:size, 0:size].astype(np.float64)
-    directions = np.stack([u + 0.5, v + 0.5, np.ones_like(u)], axis=-1) @ np.linalg.inv(K).T
+    directions = pixel_directions(K, u, v)
     R, t = T_world_camera[:3, :3], T_world_camera[:3, 3]
     c = R.T @ (centre - t)
     a = np.sum(directions**2, axis=-1)

@@ -28,6 +28,7 @@ from fruitmap.completer.types import (
 from fruitmap.errors import CancelledError, FittingError
 from fruitmap.evaluation import metrics
 from fruitmap.geometry import sim3, so3
+from fruitmap.geometry.camera import back_project, pixel_directions
 from fruitmap.priors.prior import load_prior
 
 WIDTH, HEIGHT, FOCAL = 320, 240, 380.0
@@ -47,8 +48,8 @@ def _render(mesh_world, T_world_camera: np.ndarray) -> ViewObservation:
         o3d.core.Tensor(np.asarray(mesh_world.faces, np.uint32)),
     )
     K = np.array([[FOCAL, 0, WIDTH / 2], [0, FOCAL, HEIGHT / 2], [0, 0, 1.0]])
-    u, v = np.meshgrid(np.arange(WIDTH) + 0.5, np.arange(HEIGHT) + 0.5)
-    rays_camera = np.stack([(u - K[0, 2]) / FOCAL, (v - K[1, 2]) / FOCAL, np.ones_like(u)], -1)
+    u, v = np.meshgrid(np.arange(WIDTH), np.arange(HEIGHT))
+    rays_camera = pixel_directions(K, u, v)
     directions = rays_camera.reshape(-1, 3) @ T_world_camera[:3, :3].T
     origins = np.broadcast_to(T_world_camera[:3, 3], directions.shape)
     hits = scene.cast_rays(o3d.core.Tensor(np.hstack([origins, directions]).astype(np.float32)))
@@ -58,11 +59,7 @@ def _render(mesh_world, T_world_camera: np.ndarray) -> ViewObservation:
 
 
 def _back_project(view: ViewObservation) -> np.ndarray:
-    v, u = np.nonzero(view.mask)
-    z = view.depth_m[v, u].astype(np.float64)
-    K = view.K
-    camera = np.stack([(u + 0.5 - K[0, 2]) / K[0, 0] * z, (v + 0.5 - K[1, 2]) / K[1, 1] * z, z], 1)
-    return camera @ view.T_world_camera[:3, :3].T + view.T_world_camera[:3, 3]
+    return back_project(view.K, view.T_world_camera, view.depth_m, view.mask)
 
 
 @pytest.fixture(scope="module")

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from fruitmap.geometry.camera import pixel_directions
 from fruitmap.sequence import CameraIntrinsics
 from fruitmap.synth.scene import Kind, Scene
 
@@ -36,9 +37,7 @@ class RenderedFrame:
 def camera_rays(camera: CameraIntrinsics) -> np.ndarray:
     """(H,W,3) camera-frame ray directions with z = 1."""
     u, v = np.meshgrid(np.arange(camera.width), np.arange(camera.height))
-    return np.stack(
-        [(u - camera.cx) / camera.fx, (v - camera.cy) / camera.fy, np.ones(u.shape)], axis=-1
-    )
+    return pixel_directions(camera.K, u, v)
 
 
 # Fruit gets normals interpolated over its faces (no facets in the highlights).

@@ -27,6 +27,7 @@ from fruitmap.completer.decoding import SdfSamples
 from fruitmap.completer.residual_block import FitState, SdfValues, TermRows, sdf_parameter_rows
 from fruitmap.completer.types import ViewObservation
 from fruitmap.geometry import sim3
+from fruitmap.geometry.camera import pixel_directions
 
 # Sampling range around the object centre, in units of R s (reference implementation).
 NEAR_RANGE = 1.0
@@ -79,10 +80,9 @@ def sample_rays(
         bg = rng.choice(len(bg_rows), size=min(background_pixels, len(bg_rows)), replace=False)
         v = np.concatenate([rows[fg], bg_rows[bg]]).astype(np.float64)
         u = np.concatenate([cols[fg], bg_cols[bg]]).astype(np.float64)
-        # Pixel (u, v) covers [u, u+1) x [v, v+1): its centre is at +0.5 (the project's renderer
-        # and back-projection use the same convention).
-        pixels = np.stack([u + 0.5, v + 0.5, np.ones_like(u)], axis=1)
-        directions.append(pixels @ np.linalg.inv(np.asarray(view.K, dtype=np.float64)).T)
+        # The project's one pixel convention (integer pixel = centre), as the renderer and
+        # every back-projection use it.
+        directions.append(pixel_directions(np.asarray(view.K, dtype=np.float64), u, v))
         depths.append(np.asarray(view.depth_m, dtype=np.float64)[v.astype(int), u.astype(int)])
         foreground.append(np.arange(len(u)) < len(fg))
         view_index.append(np.full(len(u), len(poses)))
