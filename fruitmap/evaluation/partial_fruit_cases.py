@@ -8,10 +8,11 @@ Each case is one fruit as the completer meets it after mapping:
   target spread over 30-90 %;
 - 5 views from a robot-like horizontal arc (40-160 degrees wide) 0.4-0.7 m away (0.25-0.45 m
   for strawberry), a 640 x 480 pinhole camera aimed near the fruit, depth by ray casting
-  (Open3D RaycastingScene) with RealSense-like noise (sigma = 0.5 mm + 1.5 mm x z^2 [m],
-  1 % dropouts, mm quantisation by the wire format) and segmenter-like masks (each view's
-  mask eroded or dilated by one pixel at random, so dilated masks pick up leaf and background
-  depth);
+  (Open3D RaycastingScene) with the synthetic sequences' D435 noise model
+  (fruitmap.synth.sensor: quadratic axial noise, grazing, edge, stereo-shadow and speckle
+  dropouts; near limit 0.2 m), mm quantisation by the wire format, and segmenter-like masks
+  (each view's mask eroded or dilated by one pixel at random, so dilated masks pick up leaf and
+  background depth); pixel convention of fruitmap.geometry.camera (integer pixel = centre);
 - "mapper-like" points: the masked pixels of all views back-projected with their noisy depth
   and averaged per 3 mm voxel, as a 3 mm fruit TSDF would return them.
 
@@ -20,13 +21,16 @@ Each case is one fruit as the completer meets it after mapping:
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
 import trimesh
 
-from fruitmap.completer.types import CompletionInput, ViewObservation
+from fruitmap.completer.types import CompletionInput
+from fruitmap.geometry.camera import back_project, pixel_directions, voxel_downsample
 from fruitmap.species import SCENE_SEEDS
+from fruitmap.synth.sensor import D435, apply_depth_noise
 
 IMAGE_WIDTH, IMAGE_HEIGHT, FOCAL_PX = 640, 480, 610.0
 VIEWS = 5
@@ -35,7 +39,10 @@ VOXEL_M = 0.003
 SEED_OFFSET = 50_000
 CAMERA_DISTANCE_M = {"sweet_pepper": (0.40, 0.70), "strawberry": (0.25, 0.45)}
 VISIBILITY_RANGE = (0.30, 0.90)
-_FRUIT, _LEAF, _BACKGROUND = 0, 1, 2
+_FRUIT = 0  # geometry id of the fruit in the ray-casting scene
+# The synthetic sequences' D435 model, with its near limit at 0.2 m: the brief's strawberry
+# camera comes as close as 0.25 m (a D405-like close-range camera).
+SENSOR = dataclasses.replace(D435, min_depth_m=0.2)
 
 
 @dataclass
@@ -134,27 +141,26 @@ def _visibility(scene, samples: np.ndarray, eyes: list[np.ndarray]) -> float:
     return float(seen.mean())
 
 
-def _render(scene, T_world_camera: np.ndarray, K: np.ndarray, n_leaves: int):
-    """(depth_m (H,W) float32, label (H,W): 0 none, 1 fruit, 2 other) by ray casting."""
-    u, v = np.meshgrid(np.arange(IMAGE_WIDTH) + 0.5, np.arange(IMAGE_HEIGHT) + 0.5)
-    rays_camera = np.stack(
-        [(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], np.ones_like(u)], axis=-1
-    ).reshape(-1, 3)
+def _render(scene, T_world_camera: np.ndarray, K: np.ndarray):
+    """(depth_m (H,W) float32, label (H,W): 0 none, 1 fruit, 2 other, cos of incidence)."""
+    import open3d as o3d
+
+    u, v = np.meshgrid(np.arange(IMAGE_WIDTH), np.arange(IMAGE_HEIGHT))
     # Unnormalised directions with unit z in the camera: t_hit is then the depth along the axis.
-    directions = rays_camera @ T_world_camera[:3, :3].T
+    directions = pixel_directions(K, u, v).reshape(-1, 3) @ T_world_camera[:3, :3].T
     origins = np.broadcast_to(T_world_camera[:3, 3], directions.shape)
-    t, geometry = _cast(scene, origins, directions)
+    rays = np.hstack([origins, directions]).astype(np.float32)
+    hits = scene.cast_rays(o3d.core.Tensor(rays))
+    t = hits["t_hit"].numpy()
+    geometry = hits["geometry_ids"].numpy().astype(np.int64)
+    normals = hits["primitive_normals"].numpy()
     hit = np.isfinite(t)
+    unit = directions / np.linalg.norm(directions, axis=1, keepdims=True)
+    cos_incidence = np.abs(np.sum(normals * unit, axis=1))
     depth = np.where(hit, t, 0.0).astype(np.float32).reshape(IMAGE_HEIGHT, IMAGE_WIDTH)
     label = np.where(geometry == _FRUIT, 1, np.where(hit, 2, 0))
-    return depth, label.reshape(IMAGE_HEIGHT, IMAGE_WIDTH)
-
-
-def _sensor_noise(rng, depth_m: np.ndarray) -> np.ndarray:
-    sigma = 0.0005 + 0.0015 * depth_m**2
-    noisy = depth_m + rng.normal(0.0, 1.0, depth_m.shape) * sigma
-    noisy[rng.random(depth_m.shape) < 0.01] = 0.0
-    return np.where(depth_m > 0, noisy, 0.0).astype(np.float32)
+    shape = (IMAGE_HEIGHT, IMAGE_WIDTH)
+    return depth, label.reshape(shape), cos_incidence.reshape(shape)
 
 
 def _segmenter_mask(rng, fruit: np.ndarray) -> np.ndarray:
@@ -168,24 +174,6 @@ def _segmenter_mask(rng, fruit: np.ndarray) -> np.ndarray:
     elif choice == 2:
         image = cv2.dilate(image, kernel)
     return image.astype(bool)
-
-
-def _voxel_mean(points: np.ndarray, voxel_m: float) -> np.ndarray:
-    keys = np.floor(points / voxel_m).astype(np.int64)
-    _, inverse, counts = np.unique(keys, axis=0, return_inverse=True, return_counts=True)
-    sums = np.zeros((len(counts), 3))
-    np.add.at(sums, inverse.reshape(-1), points)
-    return sums / counts[:, None]
-
-
-def _back_project(view: ViewObservation) -> np.ndarray:
-    v, u = np.nonzero(view.mask & (view.depth_m > 0))
-    z = view.depth_m[v, u].astype(np.float64)
-    K = view.K
-    camera = np.stack(
-        [(u + 0.5 - K[0, 2]) / K[0, 0] * z, (v + 0.5 - K[1, 2]) / K[1, 1] * z, z], axis=1
-    )
-    return camera @ view.T_world_camera[:3, :3].T + view.T_world_camera[:3, 3]
 
 
 def _camera_arc(rng, species: str, centre: np.ndarray):
@@ -241,12 +229,14 @@ def make_case(species: str, index: int, count: int) -> PartialFruitCase:
     for eye in eyes:
         aim = centre + rng.normal(0.0, 0.3 * radius_m, 3)
         T_world_camera = _look_at(eye, aim)
-        depth, label = _render(scene, T_world_camera, K, len(leaves))
+        depth, label, cos_incidence = _render(scene, T_world_camera, K)
         mask = _segmenter_mask(rng, label == 1)
         if mask.sum() < 50:
             continue  # hidden behind a leaf in this view: a mapper would not list it
-        views.append(crop_view(K, T_world_camera, _sensor_noise(rng, depth), mask))
-    points = _voxel_mean(np.vstack([_back_project(view) for view in views]), VOXEL_M)
+        noisy = apply_depth_noise(depth, rng, cos_incidence, SENSOR)
+        views.append(crop_view(K, T_world_camera, noisy, mask))
+    observed = [back_project(v.K, v.T_world_camera, v.depth_m, v.mask) for v in views]
+    points = voxel_downsample(np.vstack(observed), VOXEL_M)
     return PartialFruitCase(
         name=f"{species}-{index:02d}",
         species=species,
