@@ -18,7 +18,7 @@ from fruitmap.v1 import completer_pb2, completer_pb2_grpc, mapper_pb2, mapper_pb
 @pytest.fixture
 def completer_server():
     settings = CompleterSettings(host="127.0.0.1", port=0, max_message_mib=1.0, grace_s=0.5)
-    server, servicer = build_completer_server(settings, prior_store=PriorStore({}))
+    server, _ = build_completer_server(settings, prior_store=PriorStore({}))
     yield server
     server.stop(0)
 

@@ -25,7 +25,7 @@ def _ellipsoids() -> list[trimesh.Trimesh]:
 @pytest.fixture(autouse=True)
 def _cache(tmp_path, monkeypatch):
     monkeypatch.setenv("FRUITMAP_CACHE", str(tmp_path / "cache"))
-    torch.set_num_threads(2)
+    torch.set_num_threads(1)
 
 
 def test_tiny_training_run_reduces_loss_and_gives_a_usable_prior(tmp_path):

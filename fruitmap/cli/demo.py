@@ -29,10 +29,18 @@ def register(subparsers) -> None:
     parser.add_argument("--frames", type=int, default=90, help="frames at 15 Hz (default 90)")
     parser.add_argument("--seed", type=int, default=7)
     parser.add_argument("--device", default="cpu", help="torch device: cpu or cuda")
+    parser.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
     parser.set_defaults(func=run_demo)
 
 
-def _complete_all(sequence_dir: Path, species: str, device: str) -> list:
+def _write_points(path: Path, points) -> None:
+    import trimesh
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    trimesh.PointCloud(points).export(path)
+
+
+def _complete_all(sequence_dir: Path, run_dir: Path, species: str, device: str) -> list:
     from fruitmap.completer.pipeline import complete
     from fruitmap.completer.types import CompletionInput
     from fruitmap.errors import FittingError
@@ -57,6 +65,8 @@ def _complete_all(sequence_dir: Path, species: str, device: str) -> list:
                 )
             )
             continue
+        # The observed points too, so `fruitmap complete --points` can be tried on them.
+        _write_points(run_dir / "observations" / f"{truth.id}.ply", seen.points_world)
         views = fruit_views(sequence_dir, truth.id)
         try:
             result = complete(
@@ -108,7 +118,7 @@ def run_demo(args) -> int:
     from fruitmap.sequence import Sequence
     from fruitmap.synth.pipeline import SynthConfig, generate_sequence
 
-    torch.set_num_threads(2)
+    torch.set_num_threads(args.threads)
     out = Path(args.out)
     sequence_dir, run_dir, eval_dir = out / "sequence", out / "run", out / "eval"
     start = time.perf_counter()
@@ -124,7 +134,7 @@ def run_demo(args) -> int:
         )
     )
     print("2/3 complete every fruit (embedded completer)")
-    records = _complete_all(sequence_dir, args.species, args.device)
+    records = _complete_all(sequence_dir, run_dir, args.species, args.device)
     write_run_results(run_dir, records)
     print("3/3 score against the ground truth")
     report = score_results(read_run_results(run_dir), Sequence(sequence_dir).groundtruth)

@@ -60,6 +60,7 @@ def register(subparsers) -> None:
         "--surface-only", action="store_true", help="fit to surface points only (no SDF samples)"
     )
     evaluate.add_argument("--threads", type=int, default=2)
+    evaluate.add_argument("--device", default="cpu", help="torch device: cpu or cuda")
     evaluate.add_argument("--json", dest="json_out", help="write the full result as JSON here")
     evaluate.add_argument("--markdown", help="write the table as Markdown here")
     evaluate.set_defaults(func=run_eval)
@@ -226,7 +227,7 @@ def run_eval(args) -> int:
     from fruitmap.priors.prior import load_prior
 
     torch.set_num_threads(args.threads)
-    prior = load_prior(args.prior)
+    prior = load_prior(args.prior, device=args.device)
     protocol = FitProtocol(surface_only=args.surface_only)
     if args.meshes:
         from fruitmap.shapes.scan_import import import_scan

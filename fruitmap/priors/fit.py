@@ -48,18 +48,20 @@ def fit_latent(
     # Targets beyond the clamp cannot be reached by the tanh output.
     target = np.clip(target, -0.95 * prior.clamp_distance_m, 0.95 * prior.clamp_distance_m)
     decoder = prior.decoder
-    dtype = next(decoder.parameters()).dtype
-    points_t = torch.as_tensor(points, dtype=dtype)
+    parameter = next(decoder.parameters())
+    dtype, device = parameter.dtype, parameter.device
+    points_t = torch.as_tensor(points, dtype=dtype, device=device)
     mean = prior.latent_mean
     precision = np.linalg.inv(prior.latent_cov)
     n = len(points)
 
     def evaluate(z: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
-        values, _, d_z = decoder.sdf_and_jacobians(points_t, torch.as_tensor(z, dtype=dtype))
-        residual = values.double().numpy() - target
+        latent = torch.as_tensor(z, dtype=dtype, device=device)
+        values, _, d_z = decoder.sdf_and_jacobians(points_t, latent)
+        residual = values.double().cpu().numpy() - target
         delta = z - mean
         cost = float(residual @ residual / n + prior_weight * delta @ precision @ delta)
-        return cost, residual, d_z.double().numpy()
+        return cost, residual, d_z.double().cpu().numpy()
 
     z = mean.copy()
     cost, residual, J = evaluate(z)

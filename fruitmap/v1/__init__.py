@@ -1,1 +1,1 @@
-"""Generated protobuf and gRPC code for the fruitmap.v1 API (do not edit; see scripts/gen_proto.sh)."""
+"""Generated fruitmap.v1 protobuf and gRPC code: do not edit (scripts/gen_proto.sh)."""

@@ -1,0 +1,98 @@
+"""The main job end to end (`fruitmap demo`), and the scoring of a result folder."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import trimesh
+
+from fruitmap.cli.main import main
+from fruitmap.evaluation.report import score_results, write_report
+from fruitmap.run_results import FruitRecord, read_run_results, write_run_results
+from fruitmap.sequence import GroundTruth, GroundTruthFruit
+
+
+def test_demo_maps_completes_and_scores(tmp_path, capsys):
+    out = tmp_path / "demo"
+    assert (
+        main(
+            [
+                "demo",
+                "--out",
+                str(out),
+                "--fruits",
+                "3",
+                "--frames",
+                "20",
+                "--seed",
+                "3",
+                "--threads",
+                "1",
+            ]
+        )
+        == 0
+    )
+    fruits = json.loads((out / "run" / "fruits.json").read_text())
+    assert {"id", "species", "T_world_object", "scale", "mesh", "status", "observations"} <= set(
+        fruits[0]
+    )
+    completed = [f for f in fruits if f["mesh"]]
+    assert completed, "no fruit was completed"
+    for fruit in completed:
+        mesh = trimesh.load(out / "run" / fruit["mesh"], force="mesh")
+        assert mesh.is_watertight
+        assert (out / "run" / "observations" / f"{fruit['id']}.ply").is_file()
+    report = json.loads((out / "eval" / "report.json").read_text())
+    summary = report["summary"]
+    assert summary["matched_fruits"] >= 1
+    # A demo that completes fruits somewhere else entirely would match nothing within 5 cm.
+    assert summary["median_translation_error_mm"] < 20.0
+    assert (out / "eval" / "report.md").is_file() and (out / "eval" / "errors.png").is_file()
+    assert "report:" in capsys.readouterr().out
+
+
+def _truth(fruit_id: int, centre, mesh_path) -> GroundTruthFruit:
+    T = np.eye(4)
+    T[:3, 3] = centre
+    return GroundTruthFruit(fruit_id, "sweet_pepper", T, 1.0, mesh_path, np.asarray(centre))
+
+
+def test_report_scores_matches_misses_and_false_fruits(tmp_path):
+    sphere = trimesh.creation.icosphere(subdivisions=4, radius=0.04)
+    gt_paths = []
+    for index, centre in enumerate([(0.0, 0.0, 1.0), (0.5, 0.0, 1.0)]):
+        mesh = sphere.copy()
+        mesh.apply_translation(centre)
+        gt_paths.append(tmp_path / f"gt{index}.ply")
+        mesh.export(gt_paths[-1])
+    groundtruth = GroundTruth(
+        [_truth(1, (0.0, 0.0, 1.0), gt_paths[0]), _truth(2, (0.5, 0.0, 1.0), gt_paths[1])],
+        None,
+        None,
+    )
+    exact = sphere.copy()
+    exact.apply_translation((0.0, 0.0, 1.0))
+    far = sphere.copy()
+    far.apply_translation((2.0, 0.0, 1.0))
+    T_exact, T_far = np.eye(4), np.eye(4)
+    T_exact[:3, 3], T_far[:3, 3] = (0.0, 0.0, 1.0), (2.0, 0.0, 1.0)
+    records = [
+        FruitRecord(10, "sweet_pepper", "converged", 5, T_exact, 1.0, exact.vertices, exact.faces),
+        FruitRecord(11, "sweet_pepper", "converged", 5, T_far, 1.0, far.vertices, far.faces),
+    ]
+    write_run_results(tmp_path / "run", records)
+    report = score_results(read_run_results(tmp_path / "run"), groundtruth)
+    summary = report["summary"]
+    assert (summary["matched_fruits"], summary["missed_fruits"], summary["false_fruits"]) == (
+        1,
+        1,
+        1,
+    )
+    (row,) = report["fruits"]
+    assert (row["gt_id"], row["pred_id"]) == (1, 10)
+    assert row["chamfer_mm"] < 0.7  # sampling floor only
+    assert row["fscore"] > 0.99
+    assert row["rotation_error_deg"] < 1e-6 and row["translation_error_mm"] < 1e-6
+    markdown = write_report(report, tmp_path / "eval").read_text()
+    assert "1 of 2 true fruits matched (1 missed, 1 false" in markdown
