@@ -115,29 +115,29 @@ def build_input(args):
     return input_from_request(request_from_input(inp))
 
 
-def _complete_in_process(inp, args):
+def _in_process_completer(args, species: str):
+    """complete(inp) with the prior loaded (outside the timed call: loading is not completing)."""
     import torch
 
     from fruitmap.completer.pipeline import complete
+    from fruitmap.errors import InvalidArgumentError
     from fruitmap.priors.prior import load_prior
 
     torch.set_num_threads(args.torch_threads)
-    prior = load_prior(args.prior or inp.species, device=args.device)
-    if prior.species != inp.species:
-        from fruitmap.errors import InvalidArgumentError
-
+    prior = load_prior(args.prior or species, device=args.device)
+    if prior.species != species:
         raise InvalidArgumentError(
-            f"--prior is a {prior.species} prior but --species is {inp.species}",
+            f"--prior is a {prior.species} prior but --species is {species}",
             reason="SPECIES_MISMATCH",
         )
-    return complete(inp, prior, device=args.device)
+    return lambda inp: complete(inp, prior, device=args.device)
 
 
-def _complete_remote(inp, args):
+def _remote_completer(args):
     from fruitmap.clients.completer_client import CompleterClient
 
-    with CompleterClient(args.server, timeout_s=args.timeout_s) as client:
-        return client.complete(inp)
+    client = CompleterClient(args.server, timeout_s=args.timeout_s)
+    return client.complete, client.close
 
 
 def result_json(result, *, time_s: float, server: str | None, device: str, inp) -> dict:
@@ -166,9 +166,18 @@ def run(args: argparse.Namespace) -> int:
     from fruitmap.completer.request_codec import mesh_ply_bytes
 
     inp = build_input(args)
-    start = time.perf_counter()
-    result = _complete_remote(inp, args) if args.server else _complete_in_process(inp, args)
-    time_s = time.perf_counter() - start
+    close = None
+    if args.server:
+        run_completion, close = _remote_completer(args)
+    else:
+        run_completion = _in_process_completer(args, inp.species)
+    try:
+        start = time.perf_counter()  # the completion (or its round trip) only
+        result = run_completion(inp)
+        time_s = time.perf_counter() - start
+    finally:
+        if close is not None:
+            close()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "mesh.ply").write_bytes(mesh_ply_bytes(result.vertices_world, result.faces))
