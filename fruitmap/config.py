@@ -39,7 +39,9 @@ class CompleterSettings(ServerSettings):
         2, ge=1, description="completions run at once; more get RESOURCE_EXHAUSTED"
     )
     device: str = Field("cpu", description="torch device: cpu or cuda")
-    torch_threads: int = Field(2, ge=1, description="torch intra-op threads per worker")
+    # Cores used = max_concurrent_requests x torch_threads: 2 x 1 fits a 2-core worker (torch
+    # thread pools on an oversubscribed machine were measured up to 20x slower).
+    torch_threads: int = Field(1, ge=1, description="torch intra-op threads per completion")
     prior_files: list[str] = Field(
         default_factory=list, description="extra prior files to serve beside the shipped ones"
     )

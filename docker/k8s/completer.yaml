@@ -19,7 +19,7 @@ spec:
           args: ["serve", "completer", "--port", "50051"]
           env:
             - {name: FRUITMAP_COMPLETER_MAX_CONCURRENT_REQUESTS, value: "2"}
-            - {name: FRUITMAP_COMPLETER_TORCH_THREADS, value: "2"}
+            - {name: FRUITMAP_COMPLETER_TORCH_THREADS, value: "1"}
             - {name: FRUITMAP_COMPLETER_GRACE_S, value: "20"}
           ports: [{containerPort: 50051, name: grpc}]
           resources:

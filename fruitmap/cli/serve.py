@@ -28,7 +28,9 @@ def register(subparsers) -> None:
         help="completions at once (default 2); more get RESOURCE_EXHAUSTED",
     )
     completer.add_argument("--device", help="torch device: cpu (default) or cuda")
-    completer.add_argument("--torch-threads", type=int, help="torch threads (default 2)")
+    completer.add_argument(
+        "--torch-threads", type=int, help="torch threads per completion (default 1)"
+    )
     completer.add_argument(
         "--prior",
         action="append",

@@ -6,6 +6,7 @@ import logging
 
 from fruitmap.completer.prior_store import PriorStore
 from fruitmap.completer.servicer import CompleterServicer
+from fruitmap.completer.warm_up import warm_up
 from fruitmap.config import CompleterSettings
 from fruitmap.rpc.server import FruitmapServer, MiB, ServerOptions
 from fruitmap.v1 import completer_pb2, completer_pb2_grpc
@@ -46,6 +47,7 @@ def build_completer_server(
     if prior_store is None:
         # Health stays NOT_SERVING while the priors load, so no request arrives before them.
         servicer.prior_store = PriorStore.load(settings.prior_files, device=settings.device)
+        warm_up(servicer.prior_store, device=settings.device)
     server.set_serving()
     return server, servicer
 
