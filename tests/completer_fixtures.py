@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from fruitmap.completer.types import CompletionInput, CompletionParams, ViewObservation
-from fruitmap.geometry.camera import pixel_directions
+from fruitmap.geometry.camera import look_at, pixel_directions
 
 SPECIES = "strawberry"
 SPHERE_RADIUS_M = 0.02
@@ -48,19 +48,9 @@ def train_tiny_prior(path: Path):
     return ShapePrior.load(path)
 
 
-def _look_at(eye: np.ndarray, target: np.ndarray) -> np.ndarray:
-    z = (target - eye) / np.linalg.norm(target - eye)
-    x = np.cross(z, [0.0, 0.0, 1.0])
-    x /= np.linalg.norm(x)
-    T = np.eye(4)
-    T[:3, :3] = np.column_stack([x, np.cross(z, x), z])
-    T[:3, 3] = eye
-    return T
-
-
 def sphere_view(eye: np.ndarray, size_px: int = 64, focal_px: float = 300.0) -> ViewObservation:
     """A crop centred on the sphere: analytic ray-sphere depth and mask."""
-    T_world_camera = _look_at(eye, SPHERE_CENTRE)
+    T_world_camera = look_at(eye, SPHERE_CENTRE)
     K = np.array([[focal_px, 0.0, size_px / 2], [0.0, focal_px, size_px / 2], [0.0, 0.0, 1.0]])
     u, v = np.meshgrid(np.arange(size_px), np.arange(size_px))
     rays = pixel_directions(K, u, v)

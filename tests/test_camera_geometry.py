@@ -30,3 +30,16 @@ def test_voxel_downsample_keeps_one_mean_per_voxel():
     out = voxel_downsample(points, 0.003)
     assert len(out) == 2
     np.testing.assert_allclose(sorted(out[:, 0]), [0.001, 0.0101])
+
+
+def test_look_at_points_the_optical_axis_at_the_target():
+    from fruitmap.geometry.camera import look_at
+
+    eye, target = np.array([0.0, -0.5, 1.0]), np.array([0.1, 0.0, 1.2])
+    T_world_camera = look_at(eye, target)
+    R = T_world_camera[:3, :3]
+    np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-12)
+    assert np.linalg.det(R) > 0
+    uv, _ = project(K, np.linalg.inv(T_world_camera), target[None])
+    np.testing.assert_allclose(uv[0], K[:2, 2], atol=1e-9)
+    assert R[:, 1] @ [0.0, 0.0, 1.0] < 0  # image down (+y) points down in the world

@@ -28,7 +28,7 @@ import numpy as np
 import trimesh
 
 from fruitmap.completer.types import CompletionInput
-from fruitmap.geometry.camera import back_project, pixel_directions, voxel_downsample
+from fruitmap.geometry.camera import back_project, look_at, pixel_directions, voxel_downsample
 from fruitmap.species import SCENE_SEEDS
 from fruitmap.synth.sensor import D435, apply_depth_noise
 
@@ -54,17 +54,6 @@ class PartialFruitCase:
     mesh_world: trimesh.Trimesh  # true complete shape, world frame
     inp: CompletionInput
     visibility: float
-
-
-def _look_at(eye: np.ndarray, target: np.ndarray) -> np.ndarray:
-    """T_world_camera of an OpenCV camera at `eye` looking at `target`, world z up."""
-    z = (target - eye) / np.linalg.norm(target - eye)
-    x = np.cross(z, [0.0, 0.0, 1.0])
-    x /= np.linalg.norm(x)
-    T = np.eye(4)
-    T[:3, :3] = np.column_stack([x, np.cross(z, x), z])
-    T[:3, 3] = eye
-    return T
 
 
 def _random_rotation(rng: np.random.Generator, max_tilt_deg: float) -> np.ndarray:
@@ -228,7 +217,7 @@ def make_case(species: str, index: int, count: int) -> PartialFruitCase:
     views = []
     for eye in eyes:
         aim = centre + rng.normal(0.0, 0.3 * radius_m, 3)
-        T_world_camera = _look_at(eye, aim)
+        T_world_camera = look_at(eye, aim)
         depth, label, cos_incidence = _render(scene, T_world_camera, K)
         mask = _segmenter_mask(rng, label == 1)
         if mask.sum() < 50:

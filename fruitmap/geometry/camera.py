@@ -40,6 +40,21 @@ def project(K: np.ndarray, T_camera_world: np.ndarray, points_world: np.ndarray)
     return np.stack([u, v], axis=1), z
 
 
+def look_at(eye: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """T_world_camera of an OpenCV camera at `eye` looking at `target`, world z up.
+
+    The image x axis stays horizontal, so image "up" points towards world +z.
+    """
+    eye = np.asarray(eye, dtype=np.float64)
+    z = (np.asarray(target, dtype=np.float64) - eye) / np.linalg.norm(target - eye)
+    x = np.cross(z, [0.0, 0.0, 1.0])
+    x /= np.linalg.norm(x)
+    T = np.eye(4)
+    T[:3, :3] = np.column_stack([x, np.cross(z, x), z])
+    T[:3, 3] = eye
+    return T
+
+
 def voxel_downsample(points: np.ndarray, voxel_m: float) -> np.ndarray:
     """The mean point of each occupied voxel of size `voxel_m` (what a TSDF of that size keeps)."""
     if len(points) == 0:
