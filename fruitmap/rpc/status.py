@@ -60,30 +60,26 @@ def to_rpc_status(error: errors.FruitmapError) -> grpc.Status:
     return rpc_status.to_status(status)
 
 
+def _detail(rpc_error: grpc.RpcError, message_type):
+    """The first detail of type `message_type` in a failed call's status, or None."""
+    status = rpc_status.from_call(rpc_error)
+    for detail in status.details if status is not None else []:
+        if detail.Is(message_type.DESCRIPTOR):
+            message = message_type()
+            detail.Unpack(message)
+            return message
+    return None
+
+
 def error_info_from(rpc_error: grpc.RpcError) -> error_details_pb2.ErrorInfo | None:
     """The ErrorInfo detail of a failed call (client side), if the server sent one."""
-    status = rpc_status.from_call(rpc_error)
-    if status is None:
-        return None
-    for detail in status.details:
-        if detail.Is(error_details_pb2.ErrorInfo.DESCRIPTOR):
-            info = error_details_pb2.ErrorInfo()
-            detail.Unpack(info)
-            return info
-    return None
+    return _detail(rpc_error, error_details_pb2.ErrorInfo)
 
 
 def retry_delay_s_from(rpc_error: grpc.RpcError) -> float | None:
     """The RetryInfo delay of a failed call in seconds, if the server sent one."""
-    status = rpc_status.from_call(rpc_error)
-    if status is None:
-        return None
-    for detail in status.details:
-        if detail.Is(error_details_pb2.RetryInfo.DESCRIPTOR):
-            info = error_details_pb2.RetryInfo()
-            detail.Unpack(info)
-            return info.retry_delay.ToNanoseconds() / 1e9
-    return None
+    info = _detail(rpc_error, error_details_pb2.RetryInfo)
+    return None if info is None else info.retry_delay.ToNanoseconds() / 1e9
 
 
 def _abort(context: grpc.ServicerContext, error: Exception, method: str):
