@@ -3,7 +3,8 @@
 For each species, the fixed cases of fruitmap.evaluation.partial_fruit_cases are completed with
 the full default method and with the paper's ablations (Table IV) side by side: points only (no
 rendering terms), and each term removed in turn. The full method also runs through a real local
-gRPC server (127.0.0.1, port 0), right after its in-process run on the same case, so the round
+gRPC server (`fruitmap serve completer` in its own process on 127.0.0.1, as a deployed worker runs),
+right after its in-process run on the same case, so the round
 trip is compared pairwise on the same machine load. Metrics are those of fruitmap.evaluation
 .metrics against the true mesh and pose. Writes OUT/completer.json (every case) and
 OUT/completer.md (the summary table).
@@ -219,15 +220,63 @@ def markdown_table(summary: dict, overhead: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _start_server_process(args: argparse.Namespace):
+    """`fruitmap serve completer` on a free loopback port; returns (process, port) once SERVING."""
+    import socket
+    import subprocess
+    import sys
+
+    import grpc
+    from grpc_health.v1 import health_pb2, health_pb2_grpc
+
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+    command = [
+        sys.executable,
+        "-m",
+        "fruitmap.cli.main",
+        "--log-level",
+        "WARNING",
+        "serve",
+        "completer",
+        "--host",
+        "127.0.0.1",
+        "--port",
+        str(port),
+        "--torch-threads",
+        str(args.threads),
+        "--device",
+        args.device,
+        "--max-concurrent",
+        "1",
+        "--grace-s",
+        "0",
+    ]
+    for path in args.prior:
+        command += ["--prior", path]
+    process = subprocess.Popen(command)
+    deadline = time.monotonic() + 300.0
+    with grpc.insecure_channel(f"127.0.0.1:{port}") as channel:
+        stub = health_pb2_grpc.HealthStub(channel)
+        while time.monotonic() < deadline and process.poll() is None:
+            try:
+                reply = stub.Check(health_pb2.HealthCheckRequest(), timeout=1.0)
+                if reply.status == health_pb2.HealthCheckResponse.SERVING:
+                    return process, port
+            except grpc.RpcError:
+                pass
+            time.sleep(0.2)
+    process.kill()
+    raise RuntimeError("the benchmark's completer server did not become SERVING")
+
+
 def run(args: argparse.Namespace) -> int:
     import torch
 
     from fruitmap.clients.completer_client import CompleterClient
     from fruitmap.completer.pipeline import complete
-    from fruitmap.completer.prior_store import PriorStore
     from fruitmap.completer.request_codec import input_from_request, request_from_input
-    from fruitmap.completer.server import build_completer_server
-    from fruitmap.config import CompleterSettings
     from fruitmap.errors import InvalidArgumentError
     from fruitmap.evaluation.partial_fruit_cases import partial_fruit_cases
 
@@ -245,16 +294,11 @@ def run(args: argparse.Namespace) -> int:
     priors = _priors(species, args.prior, args.device)
     server = client = None
     if not args.no_grpc and "full" in variants:
-        settings = CompleterSettings(
-            host="127.0.0.1",
-            port=0,
-            device=args.device,
-            torch_threads=args.threads,
-            max_concurrent_requests=1,
-            grace_s=0.0,
-        )
-        server, _ = build_completer_server(settings, PriorStore(priors))
-        client = CompleterClient(f"127.0.0.1:{server.port}", timeout_s=600.0)
+        # A separate process, as a deployed worker is: torch keeps one thread pool per calling
+        # thread, and a server thread's pool in this process slowed the in-process runs by
+        # about 45 % (measured, 1.1 -> 1.6 s per pepper).
+        server, port = _start_server_process(args)
+        client = CompleterClient(f"127.0.0.1:{port}", timeout_s=600.0)
 
     rows: list[dict] = []
     started = time.perf_counter()
@@ -305,7 +349,8 @@ def run(args: argparse.Namespace) -> int:
         if client is not None:
             client.close()
         if server is not None:
-            server.stop(0)
+            server.terminate()  # SIGTERM: graceful stop
+            server.wait(timeout=60)
 
     summary = summarise(rows)
     overhead = _grpc_overhead(rows)

@@ -1,0 +1,88 @@
+"""Completer speed against accuracy for cheaper sampling settings (not the defaults).
+
+Usage: .venv/bin/python scripts/completer_speed_tradeoff.py [--count 20] [--threads 2]
+
+Runs the `fruitmap bench completer` cases (wire-format input, as the benchmark completes them)
+with the default parameters and with fewer pixels / ray samples / rotation hypotheses, and prints
+one markdown row per (species, setting): median wall time per fruit, median LM iterations, mean
+(median) chamfer, F-score@5mm, E_rot and E_tran.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import numpy as np
+
+SETTINGS = {
+    "default (paper: 300+300 px, N=30, 5 hypotheses)": {},
+    "100+100 px, N=20": {"foreground_pixels": 100, "background_pixels": 100, "ray_samples": 20},
+    "100+100 px, N=20, 3 hypotheses": {
+        "foreground_pixels": 100,
+        "background_pixels": 100,
+        "ray_samples": 20,
+        "rotation_hypotheses": 3,
+    },
+}
+
+
+def main() -> None:
+    import torch
+
+    from fruitmap.completer.pipeline import complete
+    from fruitmap.completer.request_codec import input_from_request, request_from_input
+    from fruitmap.completer.types import CompletionParams
+    from fruitmap.evaluation import metrics
+    from fruitmap.evaluation.partial_fruit_cases import partial_fruit_cases
+    from fruitmap.priors.prior import load_prior
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--count", type=int, default=20)
+    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--species", nargs="+", default=["sweet_pepper", "strawberry"])
+    args = parser.parse_args()
+    torch.set_num_threads(args.threads)
+    print(
+        "| species | setting | median s / fruit | iterations | chamfer mm | F@5mm % "
+        "| E_rot deg | E_tran mm |"
+    )
+    print("|---|---|---|---|---|---|---|---|")
+    for species in args.species:
+        prior = load_prior(species)
+        cases = partial_fruit_cases(species, args.count)
+        for case in cases:
+            case.inp = input_from_request(request_from_input(case.inp))
+        complete(cases[0].inp, prior)  # warm-up
+        for name, overrides in SETTINGS.items():
+            times, iterations, rows = [], [], []
+            for case in cases:
+                case.inp.params = CompletionParams(**overrides)
+                started = time.perf_counter()
+                result = complete(case.inp, prior)
+                times.append(time.perf_counter() - started)
+                iterations.append(result.iterations)
+                shape = metrics.shape_metrics(
+                    (result.vertices_world, result.faces), case.mesh_world
+                )
+                rows.append(
+                    (
+                        shape["chamfer_mm"],
+                        100 * shape["fscore"],
+                        metrics.rotation_error_deg(result.T_world_object, case.T_world_object),
+                        metrics.translation_error_mm(result.T_world_object, case.T_world_object),
+                    )
+                )
+            a = np.array(rows)
+            mean, med = a.mean(axis=0), np.median(a, axis=0)
+            cells = " | ".join(f"{mean[i]:.2f} ({med[i]:.2f})" for i in range(4))
+            print(
+                f"| {species} | {name} | {statistics.median(times):.3f} | "
+                f"{statistics.median(iterations):.0f} | {cells} |",
+                flush=True,
+            )
+
+
+if __name__ == "__main__":
+    main()
