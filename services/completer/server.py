@@ -47,7 +47,7 @@ def build_completer_server(
     if prior_store is None:
         # Health stays NOT_SERVING while the priors load, so no request arrives before them.
         servicer.prior_store = PriorStore.load(settings.prior_files, device=settings.device)
-        warm_up(servicer.prior_store, device=settings.device)
+        warm_up(servicer.prior_store, run=servicer.run_completion, device=settings.device)
     server.set_serving()
     return server, servicer
 

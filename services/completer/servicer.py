@@ -11,6 +11,7 @@ import logging
 import threading
 import time
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 
 import fruitmap
 from fruitmap.errors import CancelledError, DeadlineExceededError, ResourceExhaustedError
@@ -32,6 +33,12 @@ class CompleterServicer(completer_pb2_grpc.CompleterServiceServicer):
         self.torch_threads = torch_threads
         self._active = 0
         self._lock = threading.Lock()
+        # Every completion (and the warm-up) runs on these threads, never on gRPC's handler
+        # threads: torch keeps one intra-op pool per calling thread, so this bounds the pools
+        # to one per slot and the warm-up warms the threads that serve.
+        self._completion_threads = ThreadPoolExecutor(
+            max_workers=max_concurrent, thread_name_prefix="completion"
+        )
         self._started_at: dict[int, float] = {}  # slot token -> monotonic start time
         self._next_token = 0
         # Running estimate of one completion's duration, for the RetryInfo of a full worker.
@@ -82,13 +89,18 @@ class CompleterServicer(completer_pb2_grpc.CompleterServiceServicer):
             inp = input_from_request(request)
             prior = self.prior_store.get(inp.species)
             stop_check()  # the deadline may have passed while the request was decoded
-            result = complete(inp, prior, stop_check=stop_check, device=self.device)
+            result = self.run_completion(complete, inp, prior, stop_check=stop_check)
             completed = True
             return response_from_result(
                 result, request_id=request.request_id, include_ply=request.include_ply
             )
         finally:
             self._release_slot(token, completed)
+
+    def run_completion(self, complete_fn, *args, **kwargs):
+        """Runs `complete_fn` on a completion thread and waits for it (errors propagate)."""
+        kwargs.setdefault("device", self.device)
+        return self._completion_threads.submit(complete_fn, *args, **kwargs).result()
 
     def _acquire_slot(self) -> int:
         """Takes a slot without waiting, or raises RESOURCE_EXHAUSTED with a retry estimate."""

@@ -20,13 +20,18 @@ from fruitmap.priors.meshing import mesh_from_latent
 _log = logging.getLogger(__name__)
 
 
-def warm_up(prior_store, device: str = "cpu") -> None:
-    """Completes each prior's own mean shape from 500 surface points (a few iterations)."""
+def warm_up(prior_store, run=None, device: str = "cpu") -> None:
+    """Completes each prior's own mean shape from 500 surface points (a few iterations).
+
+    `run(complete, inp, prior, device=...)` executes it (the servicer's completion threads);
+    default: this thread.
+    """
+    run = run or (lambda fn, *args, **kwargs: fn(*args, **kwargs))
     for prior in prior_store.all():
         start = time.perf_counter()
         mean_shape = mesh_from_latent(prior, prior.latent_mean, prior.radius_bound_m / 10)
         in_front_of_camera = np.array([0.0, 0.0, 1.0])
         points = sample_surface(mean_shape, 500, np.random.default_rng(0)) + in_front_of_camera
         params = CompletionParams(max_iterations=3)
-        complete(CompletionInput(prior.species, points, [], params), prior, device=device)
+        run(complete, CompletionInput(prior.species, points, [], params), prior, device=device)
         _log.info("warm-up %s: %.2f s", prior.species, time.perf_counter() - start)
