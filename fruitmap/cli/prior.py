@@ -9,8 +9,6 @@ from pathlib import Path
 
 from fruitmap.errors import InvalidArgumentError, NotFoundError
 
-SCAN_SUFFIXES = (".ply", ".obj", ".stl", ".off")
-
 
 def register(subparsers) -> None:
     prior = subparsers.add_parser("prior", help="train, list and evaluate shape priors")
@@ -74,6 +72,8 @@ def _add_mesh_filters(parser: argparse.ArgumentParser) -> None:
 
 
 def _mesh_files(args) -> list[Path]:
+    from fruitmap.shapes.scan_import import SCAN_SUFFIXES
+
     folder = Path(args.meshes)
     if not folder.is_dir():
         raise NotFoundError(f"mesh folder {folder}: no such folder", reason="MESHES_NOT_FOUND")

@@ -89,14 +89,17 @@ def points_from_proto(message, field: str = "points") -> np.ndarray:
     return points.astype(np.float64)
 
 
-def _depth_from_proto(view, field: str) -> np.ndarray:
-    depth = arrays.image_from_proto(view.depth, f"{field}.depth")
-    if depth.ndim != 2:
+def _single_channel(image_message, field: str) -> np.ndarray:
+    image = arrays.image_from_proto(image_message, field)
+    if image.ndim != 2:
         raise _invalid(
-            f"{field}.depth: must be single channel, got shape {depth.shape}",
-            "BAD_SHAPE",
-            f"{field}.depth",
+            f"{field}: must be single channel, got shape {image.shape}", "BAD_SHAPE", field
         )
+    return image
+
+
+def _depth_from_proto(view, field: str) -> np.ndarray:
+    depth = _single_channel(view.depth, f"{field}.depth")
     if depth.dtype == np.uint16:
         scale = view.depth_scale
         if not (math.isfinite(scale) and scale > 0):
@@ -125,13 +128,7 @@ def _depth_from_proto(view, field: str) -> np.ndarray:
 
 
 def _mask_from_proto(view, field: str) -> np.ndarray:
-    mask = arrays.image_from_proto(view.mask, f"{field}.mask")
-    if mask.ndim != 2:
-        raise _invalid(
-            f"{field}.mask: must be single channel, got shape {mask.shape}",
-            "BAD_SHAPE",
-            f"{field}.mask",
-        )
+    mask = _single_channel(view.mask, f"{field}.mask")
     if mask.dtype not in (np.uint8, np.uint16):
         raise _invalid(
             f"{field}.mask: dtype {mask.dtype} not accepted (uint8 or uint16)",
