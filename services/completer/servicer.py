@@ -33,9 +33,11 @@ class CompleterServicer(completer_pb2_grpc.CompleterServiceServicer):
         self.torch_threads = torch_threads
         self._active = 0
         self._lock = threading.Lock()
-        # Every completion (and the warm-up) runs on these threads, never on gRPC's handler
-        # threads: torch keeps one intra-op pool per calling thread, so this bounds the pools
-        # to one per slot and the warm-up warms the threads that serve.
+        # Every completion (and the whole warm-up) runs on these threads, never on gRPC's
+        # handler threads or the main thread: each thread that runs a torch parallel op gets
+        # its own OpenMP team, and once a second one existed (measured: one op on the main
+        # thread) torch's parallel ops ran 2-4x slower on every other thread. This keeps one
+        # team per slot, warmed by the warm-up.
         self._completion_threads = ThreadPoolExecutor(
             max_workers=max_concurrent, thread_name_prefix="completion"
         )

@@ -29,9 +29,16 @@ def warm_up(prior_store, run=None, device: str = "cpu") -> None:
     run = run or (lambda fn, *args, **kwargs: fn(*args, **kwargs))
     for prior in prior_store.all():
         start = time.perf_counter()
-        mean_shape = mesh_from_latent(prior, prior.latent_mean, prior.radius_bound_m / 10)
-        in_front_of_camera = np.array([0.0, 0.0, 1.0])
-        points = sample_surface(mean_shape, 500, np.random.default_rng(0)) + in_front_of_camera
-        params = CompletionParams(max_iterations=3)
-        run(complete, CompletionInput(prior.species, points, [], params), prior, device=device)
+        # All of it, the mean-shape mesh included, on the thread that `run` uses: one torch
+        # parallel op on the main thread slowed every later completion thread 2-4x (measured,
+        # docs/benchmarks.md "gRPC overhead").
+        run(_warm_up_prior, prior, device=device)
         _log.info("warm-up %s: %.2f s", prior.species, time.perf_counter() - start)
+
+
+def _warm_up_prior(prior, device: str = "cpu") -> None:
+    mean_shape = mesh_from_latent(prior, prior.latent_mean, prior.radius_bound_m / 10)
+    in_front_of_camera = np.array([0.0, 0.0, 1.0])
+    points = sample_surface(mean_shape, 500, np.random.default_rng(0)) + in_front_of_camera
+    params = CompletionParams(max_iterations=3)
+    complete(CompletionInput(prior.species, points, [], params), prior, device=device)
