@@ -93,3 +93,18 @@ def test_sim3_accepts_scaled_rotations_only():
     T[:3, :3] = np.diag([1.0, 2.0, 3.0])
     with pytest.raises(InvalidArgumentError, match="scale x rotation"):
         arrays.sim3_from_proto(arrays.sim3_to_proto(T), "T")
+
+
+def test_paper_preset_survives_the_wire_format():
+    """Every preset override travels in CompletionParameters and comes back unchanged."""
+    import dataclasses
+
+    from fruitmap.completer.request_codec import params_from_proto, params_to_proto
+    from fruitmap.completer.types import PRESETS, CompletionParams
+
+    for name, overrides in PRESETS.items():
+        params = CompletionParams(**overrides, rotation_hypotheses=7)
+        params.relative_decrease_tolerance = 0.01
+        back = params_from_proto(params_to_proto(params))
+        assert dataclasses.asdict(back) == dataclasses.asdict(params), name
+    assert PRESETS["paper"]["foreground_pixels"] == 300

@@ -75,7 +75,18 @@ def test_complete_with_views_in_process(files, tmp_path):
 
 def test_complete_points_only(files, tmp_path):
     assert _complete(files, tmp_path) == 0
-    assert _check_outputs(tmp_path)["views"] == 0
+    result = _check_outputs(tmp_path)
+    assert result["views"] == 0
+    assert result["parameters"]["foreground_pixels"] == 100  # the default preset
+
+
+def test_complete_paper_preset_is_recorded(files, tmp_path):
+    _, _, seq, _ = files
+    views = ["--views", str(seq), "--instance", "3"]
+    assert _complete(files, tmp_path, *views, "--preset", "paper") == 0
+    parameters = _check_outputs(tmp_path)["parameters"]
+    assert (parameters["foreground_pixels"], parameters["ray_samples"]) == (300, 30)
+    assert parameters["latent_weight"] == 0.0005
 
 
 def test_complete_through_a_server_matches_in_process(files, tmp_path):

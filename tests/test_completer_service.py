@@ -190,6 +190,14 @@ def _nan_weight(r):
     r.parameters.mask_weight = float("nan")
 
 
+def _zero_hypotheses(r):
+    r.parameters.rotation_hypotheses = 0
+
+
+def _tolerance_above_half(r):
+    r.parameters.relative_decrease_tolerance = 0.9
+
+
 def _nothing_to_fit(r):
     r.ClearField("views")
     r.parameters.use_surface_term = False
@@ -225,6 +233,8 @@ BAD_INPUTS = [
     (_zero_iterations, "BAD_PARAMETER", "parameters.max_iterations"),
     (_negative_weight, "BAD_PARAMETER", "parameters.depth_weight"),
     (_nan_weight, "BAD_PARAMETER", "parameters.mask_weight"),
+    (_zero_hypotheses, "BAD_PARAMETER", "parameters.rotation_hypotheses"),
+    (_tolerance_above_half, "BAD_PARAMETER", "parameters.relative_decrease_tolerance"),
     (_nothing_to_fit, "NOTHING_TO_FIT", "parameters"),
     (_too_many_views, "TOO_MANY_VIEWS", "views"),
 ]

@@ -1,8 +1,9 @@
 """`fruitmap bench completer`: speed and accuracy of the completer on fixed partial fruits.
 
 For each species, the fixed cases of fruitmap.evaluation.partial_fruit_cases are completed with
-the full default method and with the paper's ablations (Table IV) side by side: points only (no
-rendering terms), and each term removed in turn. The full method also runs through a real local
+the full default method, with the paper's exact sampling and latent weight (`paper`), and with
+the paper's ablations (Table IV) side by side: points only (no rendering terms), and each term
+removed in turn. The full method also runs through a real local
 gRPC server (`fruitmap serve completer` in its own process on 127.0.0.1, as a deployed worker runs),
 right after its in-process run on the same case, so the round
 trip is compared pairwise on the same machine load. Metrics are those of fruitmap.evaluation
@@ -21,9 +22,13 @@ from pathlib import Path
 
 import numpy as np
 
-# name -> CompletionParams overrides; the paper's Table IV rows plus the full method.
-VARIANTS: dict[str, dict[str, bool]] = {
+from fruitmap.completer.types import PRESETS
+
+# name -> CompletionParams overrides; the full method, the paper's exact sampling and latent
+# weight, and the paper's Table IV rows.
+VARIANTS: dict[str, dict[str, bool | int | float]] = {
     "full": {},
+    "paper": PRESETS["paper"],
     "points_only": {"use_depth_term": False, "use_mask_term": False},
     "no_depth": {"use_depth_term": False},
     "no_mask": {"use_mask_term": False},

@@ -3,12 +3,13 @@
 Writes DIR/mesh.ply (world frame, metres) and DIR/result.json (design brief Sec. 2): species,
 T_world_object (4x4 row-major Sim(3), rotation block = scale x R), scale, latent, iterations,
 converged, time_s, plus status, status_message, term_costs, cost_history, timings, the number of
-points and views, and `server` / `device`.
+points and views, `server` / `device`, and the `parameters` used (`--preset`, overrides).
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import time
 from pathlib import Path
@@ -39,6 +40,13 @@ def register(subparsers) -> None:
         "--groundtruth-ids",
         action="store_true",
         help="--instance is a TRUE fruit id, mapped to per-frame labels by SEQ's ground truth",
+    )
+    parser.add_argument(
+        "--preset",
+        choices=("default", "paper"),
+        default="default",
+        help="parameter set: default, or paper (the paper's 300 + 300 pixels, 30 samples per "
+        "ray and latent weight 0.0005: slower on a CPU, docs/completer.md)",
     )
     parser.add_argument("--max-iterations", type=int, help="LM iteration cap (default 50)")
     parser.add_argument("--mesh-resolution-m", type=float, help="marching-cubes step (m)")
@@ -74,9 +82,9 @@ def read_points(path: str | Path) -> np.ndarray:
 
 
 def _params(args):
-    from fruitmap.completer.types import CompletionParams
+    from fruitmap.completer.types import PRESETS, CompletionParams
 
-    params = CompletionParams()
+    params = CompletionParams(**PRESETS[args.preset])
     if args.max_iterations is not None:
         params.max_iterations = args.max_iterations
     if args.mesh_resolution_m is not None:
@@ -159,6 +167,8 @@ def result_json(result, *, time_s: float, server: str | None, device: str, inp) 
         "views": len(inp.views),
         "server": server,
         "device": None if server else device,
+        # What the completion was asked to use (a remote worker applies the same values).
+        "parameters": dataclasses.asdict(inp.params),
     }
 
 

@@ -36,7 +36,7 @@ class View(_message.Message):
     def __init__(self, intrinsics: _Optional[_Union[_common_pb2.CameraIntrinsics, _Mapping]] = ..., t_world_camera: _Optional[_Union[_common_pb2.SE3, _Mapping]] = ..., depth: _Optional[_Union[_common_pb2.Image, _Mapping]] = ..., depth_scale: _Optional[float] = ..., mask: _Optional[_Union[_common_pb2.Image, _Mapping]] = ..., instance_id: _Optional[int] = ...) -> None: ...
 
 class CompletionParameters(_message.Message):
-    __slots__ = ("surface_weight", "depth_weight", "mask_weight", "latent_weight", "max_iterations", "surface_points", "foreground_pixels", "background_pixels", "ray_samples", "occlusion_threshold_m", "surface_noise_m", "mesh_resolution_m", "damping", "seed", "use_surface_term", "use_depth_term", "use_mask_term", "use_latent_term")
+    __slots__ = ("surface_weight", "depth_weight", "mask_weight", "latent_weight", "max_iterations", "surface_points", "foreground_pixels", "background_pixels", "ray_samples", "occlusion_threshold_m", "surface_noise_m", "mesh_resolution_m", "damping", "seed", "use_surface_term", "use_depth_term", "use_mask_term", "use_latent_term", "rotation_hypotheses", "relative_decrease_tolerance")
     SURFACE_WEIGHT_FIELD_NUMBER: _ClassVar[int]
     DEPTH_WEIGHT_FIELD_NUMBER: _ClassVar[int]
     MASK_WEIGHT_FIELD_NUMBER: _ClassVar[int]
@@ -55,6 +55,8 @@ class CompletionParameters(_message.Message):
     USE_DEPTH_TERM_FIELD_NUMBER: _ClassVar[int]
     USE_MASK_TERM_FIELD_NUMBER: _ClassVar[int]
     USE_LATENT_TERM_FIELD_NUMBER: _ClassVar[int]
+    ROTATION_HYPOTHESES_FIELD_NUMBER: _ClassVar[int]
+    RELATIVE_DECREASE_TOLERANCE_FIELD_NUMBER: _ClassVar[int]
     surface_weight: float
     depth_weight: float
     mask_weight: float
@@ -73,7 +75,9 @@ class CompletionParameters(_message.Message):
     use_depth_term: bool
     use_mask_term: bool
     use_latent_term: bool
-    def __init__(self, surface_weight: _Optional[float] = ..., depth_weight: _Optional[float] = ..., mask_weight: _Optional[float] = ..., latent_weight: _Optional[float] = ..., max_iterations: _Optional[int] = ..., surface_points: _Optional[int] = ..., foreground_pixels: _Optional[int] = ..., background_pixels: _Optional[int] = ..., ray_samples: _Optional[int] = ..., occlusion_threshold_m: _Optional[float] = ..., surface_noise_m: _Optional[float] = ..., mesh_resolution_m: _Optional[float] = ..., damping: _Optional[float] = ..., seed: _Optional[int] = ..., use_surface_term: _Optional[bool] = ..., use_depth_term: _Optional[bool] = ..., use_mask_term: _Optional[bool] = ..., use_latent_term: _Optional[bool] = ...) -> None: ...
+    rotation_hypotheses: int
+    relative_decrease_tolerance: float
+    def __init__(self, surface_weight: _Optional[float] = ..., depth_weight: _Optional[float] = ..., mask_weight: _Optional[float] = ..., latent_weight: _Optional[float] = ..., max_iterations: _Optional[int] = ..., surface_points: _Optional[int] = ..., foreground_pixels: _Optional[int] = ..., background_pixels: _Optional[int] = ..., ray_samples: _Optional[int] = ..., occlusion_threshold_m: _Optional[float] = ..., surface_noise_m: _Optional[float] = ..., mesh_resolution_m: _Optional[float] = ..., damping: _Optional[float] = ..., seed: _Optional[int] = ..., use_surface_term: _Optional[bool] = ..., use_depth_term: _Optional[bool] = ..., use_mask_term: _Optional[bool] = ..., use_latent_term: _Optional[bool] = ..., rotation_hypotheses: _Optional[int] = ..., relative_decrease_tolerance: _Optional[float] = ...) -> None: ...
 
 class CompleteRequest(_message.Message):
     __slots__ = ("species", "points", "views", "parameters", "include_ply", "request_id")

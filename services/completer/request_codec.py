@@ -53,6 +53,7 @@ _FLOAT_RANGES = {
     "surface_noise_m": (0.0, 0.05, False),
     "mesh_resolution_m": (0.0002, 0.02, True),
     "damping": (0.0, 1e6, True),
+    "relative_decrease_tolerance": (0.0, 0.5, True),
 }
 _INT_RANGES = {
     "max_iterations": (1, 1000),
@@ -61,6 +62,7 @@ _INT_RANGES = {
     "background_pixels": (0, 100_000),
     "ray_samples": (2, 512),
     "seed": (0, 2**32 - 1),
+    "rotation_hypotheses": (1, 64),
 }
 _BOOL_FIELDS = ("use_surface_term", "use_depth_term", "use_mask_term", "use_latent_term")
 

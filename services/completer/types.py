@@ -25,7 +25,10 @@ class ViewObservation:
 
 @dataclass
 class CompletionParams:
-    """Completer settings; defaults are the paper's (Sec. IV) unless a comment says otherwise."""
+    """Completer settings; defaults are the paper's (Sec. IV) unless a comment says otherwise.
+
+    `PRESETS["paper"]` restores the paper's values where ours differ (docs/completer.md).
+    """
 
     surface_weight: float = 1.0
     depth_weight: float = 0.05
@@ -37,9 +40,12 @@ class CompletionParams:
     latent_weight: float = 0.0002
     max_iterations: int = 50
     surface_points: int = 2000
-    foreground_pixels: int = 300
-    background_pixels: int = 300
-    ray_samples: int = 30
+    # Paper: G_f = G_b = 300 pixels per view, N = 30 samples per ray. On a 2-core CPU that costs
+    # ~0.85 s per fruit; 100 + 100 pixels and N = 20 cost about half, at the same accuracy on the
+    # benchmark cases (docs/benchmarks.md, `paper` variant side by side).
+    foreground_pixels: int = 100
+    background_pixels: int = 100
+    ray_samples: int = 20
     occlusion_threshold_m: float = 0.03
     surface_noise_m: float = 0.001
     mesh_resolution_m: float | None = None  # None: the species' default
@@ -57,15 +63,29 @@ class CompletionParams:
     huber_start_iteration: int = 2
     # Rotation hypotheses (upright + tilted ones), each fitted for a few points-only iterations;
     # the best one starts the full optimisation. 1 = upright only.
-    rotation_hypotheses: int = 5
+    rotation_hypotheses: int = 3
     hypothesis_iterations: int = 3
     hypothesis_tilt_deg: float = 30.0
     # Pixels around the mask's bounding box where background pixels are drawn (reference: 20).
     background_padding_px: int = 20
     cluster_eps_m: float = 0.01
     # LM stops when an accepted step lowers the cost by less than this fraction, or when two
-    # linearisations in a row gain less than it over the best cost so far.
-    relative_decrease_tolerance: float = 1e-3
+    # linearisations in a row gain less than it over the best cost so far (3e-3 took 30 % fewer
+    # iterations than 1e-3 at equal accuracy on the benchmark cases).
+    relative_decrease_tolerance: float = 3e-3
+
+
+# Named sets of overrides. "paper": the paper's Sec. IV sampling and latent weight (the
+# defaults above trade them for speed on a CPU and for our priors' code norms).
+PRESETS: dict[str, dict[str, float | int]] = {
+    "default": {},
+    "paper": {
+        "foreground_pixels": 300,
+        "background_pixels": 300,
+        "ray_samples": 30,
+        "latent_weight": 0.0005,
+    },
+}
 
 
 class CompletionStatus(enum.Enum):
