@@ -23,11 +23,14 @@ class SpeciesInfo:
     mesh_resolution_m: float
     # Plausible fruit height (along object +z), for generators and sanity checks.
     height_range_m: tuple[float, float]
+    # Huber threshold of the completer's surface term (the reference's 1 cm for every species
+    # let stray leaf points pull strawberries; docs/completer.md, "Surface Huber threshold").
+    surface_huber_m: float
 
 
 SPECIES: dict[str, SpeciesInfo] = {
-    "sweet_pepper": SpeciesInfo("sweet_pepper", 0.08, 0.1, 0.002, (0.060, 0.120)),
-    "strawberry": SpeciesInfo("strawberry", 0.04, 0.05, 0.001, (0.020, 0.050)),
+    "sweet_pepper": SpeciesInfo("sweet_pepper", 0.08, 0.1, 0.002, (0.060, 0.120), 0.005),
+    "strawberry": SpeciesInfo("strawberry", 0.04, 0.05, 0.001, (0.020, 0.050), 0.003),
 }
 
 # Disjoint seed ranges, so that no shape used to train a prior is ever used to evaluate it.

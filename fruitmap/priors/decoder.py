@@ -157,21 +157,7 @@ class SdfDecoder(nn.Module):
     def sdf(self, points: Tensor, latent: Tensor) -> Tensor:
         """SDF (N,) for one latent (C,), the fast path without Jacobians (meshing, rendering)."""
         points, latent = self._check(points, latent, batched_latent=False)
-        folded = self._fold(latent)
-        sdf = points.new_empty(points.shape[0])
-        for start in range(0, points.shape[0], _CHUNK_ROWS):
-            stop = start + _CHUNK_ROWS
-            self._chunk(points[start:stop], folded, sdf[start:stop], None, None)
-        return sdf
-
-    def _fold(self, latent: Tensor) -> dict[int, Tensor]:
-        # The per-fruit constant W_z z + b, once, instead of multiplying z for every point.
-        folded = {}
-        for index in (0, self.skip_layer):
-            if index is not None:
-                _, _, W_z, b = self._split(index)
-                folded[index] = torch.addmv(b, W_z, latent)
-        return folded
+        return self.bind(latent).sdf(points)
 
     @torch.no_grad()
     def sdf_and_jacobians(self, points: Tensor, latent: Tensor) -> tuple[Tensor, Tensor, Tensor]:
@@ -181,7 +167,60 @@ class SdfDecoder(nn.Module):
         over all points. Same dtype as the decoder's parameters (float32 or float64); no graph.
         """
         points, latent = self._check(points, latent, batched_latent=False)
-        folded = self._fold(latent)
+        return self.bind(latent).sdf_and_jacobians(points)
+
+    @torch.no_grad()
+    def bind(self, latent: Tensor) -> LatentBoundDecoder:
+        """D(., z) for one latent (C,): the fast paths, prepared once for many calls."""
+        weight = self.output.weight
+        latent = torch.as_tensor(latent).to(device=weight.device, dtype=weight.dtype)
+        if latent.shape != (self.latent_size,):
+            raise InvalidArgumentError(
+                f"latent must be ({self.latent_size},), got {tuple(latent.shape)}",
+                reason="BAD_LATENT",
+            )
+        return LatentBoundDecoder(self, latent)
+
+
+class LatentBoundDecoder:
+    """An SdfDecoder with its latent fixed: the latent part of every layer that sees z is folded
+    into that layer's bias once (W_x x + (W_z z + b)) and the weights are kept transposed, so a
+    call costs only the per-point work. Valid while the decoder's weights do not change."""
+
+    def __init__(self, decoder: SdfDecoder, latent: Tensor):
+        self.radius_bound_m = decoder.radius_bound_m
+        self.clamp_distance_m = decoder.clamp_distance_m
+        self.latent_size = decoder.latent_size
+        input_layers = {0, decoder.skip_layer}
+        # Per hidden layer: (W_h, W_x, W_z, bias with W_z z folded in); W_h is None for layer 0,
+        # W_x and W_z are None for layers that do not see the input.
+        self.layers: list[tuple] = []
+        for index, layer in enumerate(decoder.hidden):
+            if index in input_layers:
+                W_h, W_x, W_z, b = decoder._split(index)
+                bias = torch.addmv(b, W_z, latent)
+                self.layers.append((W_h if index > 0 else None, W_x, W_z, bias))
+            else:
+                self.layers.append((layer.weight, None, None, layer.bias))
+        self.transposed = [
+            (None if W_h is None else W_h.t(), None if W_x is None else W_x.t())
+            for W_h, W_x, _, _ in self.layers
+        ]
+        self.output_weight = decoder.output.weight[0]
+        self.output_bias = decoder.output.bias
+
+    @torch.no_grad()
+    def sdf(self, points: Tensor) -> Tensor:
+        """SDF (N,) at object-frame points (N,3) in metres."""
+        sdf = points.new_empty(points.shape[0])
+        for start in range(0, points.shape[0], _CHUNK_ROWS):
+            stop = start + _CHUNK_ROWS
+            self._chunk(points[start:stop], sdf[start:stop], None, None)
+        return sdf
+
+    @torch.no_grad()
+    def sdf_and_jacobians(self, points: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        """SDF (N,), dSDF/dpoint (N,3) and dSDF/dlatent (N,C) in one pass (see SdfDecoder)."""
         n = points.shape[0]
         sdf = points.new_empty(n)
         d_x = points.new_empty(n, 3)
@@ -190,49 +229,43 @@ class SdfDecoder(nn.Module):
         # matrix products, dominate on CPU (4096-row blocks were the fastest in quick tests).
         for start in range(0, n, _CHUNK_ROWS):
             stop = min(start + _CHUNK_ROWS, n)
-            self._chunk(
-                points[start:stop], folded, sdf[start:stop], d_x[start:stop], d_z[start:stop]
-            )
+            self._chunk(points[start:stop], sdf[start:stop], d_x[start:stop], d_z[start:stop])
         return sdf, d_x, d_z
 
-    def _chunk(self, points: Tensor, folded: dict, sdf: Tensor, d_x: Tensor, d_z: Tensor) -> None:
+    def _chunk(self, points: Tensor, sdf: Tensor, d_x: Tensor | None, d_z: Tensor | None) -> None:
         x = points / self.radius_bound_m
         active: list[Tensor] = []
         h = x
-        for index, layer in enumerate(self.hidden):
-            if index == 0:
-                pre = torch.addmm(folded[0], x, self._split(0)[1].t())
-            elif index == self.skip_layer:
-                W_h, W_x, _, _ = self._split(index)
-                pre = torch.addmm(folded[index], h, W_h.t())
-                pre.addmm_(x, W_x.t())
+        for (W_h_t, W_x_t), (_, _, _, bias) in zip(self.transposed, self.layers, strict=True):
+            if W_h_t is None:
+                pre = torch.addmm(bias, x, W_x_t)
             else:
-                pre = torch.addmm(layer.bias, h, layer.weight.t())
+                pre = torch.addmm(bias, h, W_h_t)
+                if W_x_t is not None:
+                    pre.addmm_(x, W_x_t)
             h = pre.clamp_min_(0.0)  # ReLU in place; h > 0 marks the active units
             if d_x is not None:
                 active.append(h)
-        t = torch.tanh(torch.addmv(self.output.bias, h, self.output.weight[0]))
+        t = torch.tanh(torch.addmv(self.output_bias, h, self.output_weight))
         torch.mul(t, self.clamp_distance_m, out=sdf)
         if d_x is None or d_z is None:
             return
 
         # Backward: g = dSDF / d(pre-activation of the current layer), (rows, H).
         d_out = (1.0 - t * t).mul_(self.clamp_distance_m / self.radius_bound_m)
-        g = d_out[:, None] * self.output.weight  # (rows,1) * (1,H); / R: points entered as x / R
+        g = d_out[:, None] * self.output_weight  # / R: points entered as x / R
         d_x.zero_()
         d_z.zero_()
-        for index in range(self.hidden_layers - 1, -1, -1):
+        for index in range(len(self.layers) - 1, -1, -1):
+            W_h, W_x, W_z, _ = self.layers[index]
             # ReLU backward in one op (as autograd does): g where the unit was active, else 0.
             g = torch.ops.aten.threshold_backward(g, active[index], 0.0)
-            if index == 0 or index == self.skip_layer:
-                W_h, W_x, W_z, _ = self._split(index)
+            if W_x is not None:
                 d_x.addmm_(g, W_x)
                 d_z.addmm_(g, W_z)
-                if index == 0:
-                    break
-                g = g @ W_h
-            else:
-                g = g @ self.hidden[index].weight
+            if W_h is None:
+                break
+            g = g @ W_h
         # g carried the 1 / R of the point input; undo it for the latent, which enters unscaled.
         d_z.mul_(self.radius_bound_m)
 

@@ -4,6 +4,9 @@ The decoder's `sdf_and_jacobians(points (N,3), latent (C,))` returns the SDF and
 derivatives w.r.t. each point and the latent in one backward pass (rows are independent, so a
 single vector-Jacobian product gives every per-point gradient). This module only moves arrays
 between numpy (float64, the solver's bookkeeping) and the decoder's torch dtype and device.
+
+`bind_latent` prepares a decoder for one latent once (SdfDecoder.bind): the ray tracing of one
+evaluation makes ~15 small decoder calls, where the per-call set-up was a measurable share.
 """
 
 from __future__ import annotations
@@ -75,3 +78,46 @@ def evaluate_sdf_values(decoder: Any, points_object: np.ndarray, latent: np.ndar
         latent_t = torch.as_tensor(np.asarray(latent), dtype=dtype, device=device)
         return _to_numpy(decoder.sdf(points_t, latent_t)).reshape(n)
     return evaluate_sdf(decoder, points_object, latent).sdf
+
+
+class BoundSdf:
+    """`values(points)` and `samples(points)` (numpy in, numpy out) for one fixed latent."""
+
+    def __init__(self, decoder: Any, latent: np.ndarray):
+        self._decoder = decoder
+        self._latent = np.asarray(latent, dtype=np.float64)
+        self._bound = None
+        # Only a decoder CLASS with `bind` (SdfDecoder) is bound; wrappers that forward
+        # attributes (test doubles) keep their own per-call methods.
+        if callable(getattr(type(decoder), "bind", None)):
+            import torch
+
+            dtype, self._device = _decoder_tensor_kind(decoder)
+            self._dtype = dtype
+            self._bound = decoder.bind(torch.as_tensor(self._latent, dtype=dtype))
+            self._torch = torch
+
+    def _tensor(self, points: np.ndarray):
+        return self._torch.as_tensor(np.asarray(points), dtype=self._dtype, device=self._device)
+
+    def values(self, points_object: np.ndarray) -> np.ndarray:
+        n = len(points_object)
+        if n == 0:
+            return np.zeros(0)
+        if self._bound is None:
+            return evaluate_sdf_values(self._decoder, points_object, self._latent)
+        return _to_numpy(self._bound.sdf(self._tensor(points_object))).reshape(n)
+
+    def samples(self, points_object: np.ndarray) -> SdfSamples:
+        n = len(points_object)
+        if self._bound is None or n == 0:
+            return evaluate_sdf(self._decoder, points_object, self._latent)
+        sdf, grad_point, grad_latent = self._bound.sdf_and_jacobians(self._tensor(points_object))
+        return SdfSamples(
+            _to_numpy(sdf).reshape(n), _to_numpy(grad_point).reshape(n, 3), _to_numpy(grad_latent)
+        )
+
+
+def bind_latent(decoder: Any, latent: np.ndarray) -> BoundSdf:
+    """The decoder prepared for many calls with one latent."""
+    return BoundSdf(decoder, latent)

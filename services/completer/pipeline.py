@@ -7,6 +7,7 @@ FittingError when the data cannot give a fit (e.g. no point cluster survives the
 
 from __future__ import annotations
 
+import dataclasses
 import time
 
 import numpy as np
@@ -136,8 +137,10 @@ def _complete(
     inp: CompletionInput, prior, *, stop_check: StopCheck | None, device: str
 ) -> CompletionResult:
     t_start = time.perf_counter()
-    params = inp.params
     info = species_info(inp.species)
+    params = inp.params
+    if params.surface_huber_m is None:
+        params = dataclasses.replace(params, surface_huber_m=info.surface_huber_m)
     decoder = _decoder_on(prior, device)
     rng = np.random.default_rng(params.seed)
     uses_views = bool(inp.views) and (params.use_depth_term or params.use_mask_term)

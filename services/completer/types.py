@@ -56,9 +56,11 @@ class CompletionParams:
     use_mask_term: bool = True
     use_latent_term: bool = True
     # Added by the completer core (not in the paper's Sec. IV list):
-    # Huber thresholds of the reference implementation (surface 1 cm, depth 5 cm), applied from
-    # LM iteration `huber_start_iteration` on (reference: 2).
-    surface_huber_m: float = 0.01
+    # Huber thresholds, applied from LM iteration `huber_start_iteration` on (reference: 2).
+    # Depth: the reference's 5 cm. Surface: None = the species' value (fruitmap.species: 5 mm
+    # sweet pepper, 3 mm strawberry) instead of the reference's 1 cm, which let the leaf points
+    # that survive the clean-up pull small fruits (docs/completer.md).
+    surface_huber_m: float | None = None
     depth_huber_m: float = 0.05
     huber_start_iteration: int = 2
     # Rotation hypotheses (upright + tilted ones), each fitted for a few points-only iterations;
