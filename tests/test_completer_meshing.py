@@ -9,12 +9,15 @@ from fruitmap.completer.meshing import mesh_from_sdf
 from fruitmap.errors import FittingError
 from fruitmap.priors.meshing import mesh_from_latent
 from fruitmap.priors.prior import load_prior
+from fruitmap.species import species_info
 
 
 @pytest.mark.parametrize("species", ["sweet_pepper", "strawberry"])
-def test_same_mesh_as_the_dense_grid(species: str) -> None:
+@pytest.mark.parametrize("fine", [False, True], ids=["R/20", "species_default"])
+def test_same_mesh_as_the_dense_grid(species: str, fine: bool) -> None:
+    """R/20: one refinement level; the species' default step (2 mm / 1 mm): two levels."""
     prior = load_prior(species)
-    resolution = prior.radius_bound_m / 20.0
+    resolution = species_info(species).mesh_resolution_m if fine else prior.radius_bound_m / 20.0
     for latent in (prior.latent_mean, prior.training_latents[7]):
         dense = mesh_from_latent(prior, latent, resolution)
         sparse = mesh_from_sdf(
