@@ -161,3 +161,17 @@ def test_plausibility_reports_scale_and_tilt() -> None:
     assert "tilt" in plausibility.check(lying, bounds)[0]
     huge = sim3.from_parts(2.0, np.eye(3), [0, 0, 1])
     assert "scale" in plausibility.check(huge, bounds)[0]
+
+
+def test_implausible_fit_is_refitted_from_upright(prior, scene, monkeypatch) -> None:
+    """A hypothesis stage that starts the fit upside down gives an implausible fit; the
+    pipeline refits once from the hanging pose and returns that plausible result."""
+    import fruitmap.completer.pipeline as pipeline
+
+    T_world_object, _, points, views = scene
+    upside_down = so3.exp(np.radians(170.0) * np.array([1.0, 0.0, 0.0]))
+    monkeypatch.setattr(pipeline, "tilt_hypotheses", lambda *_: [upside_down, upside_down])
+    result = complete(CompletionInput("sweet_pepper", points, views, _params()), prior)
+    assert "refitted from upright after an implausible fit" in result.status_message
+    assert result.status is CompletionStatus.CONVERGED, result.status_message
+    assert metrics.rotation_error_deg(result.T_world_object, T_world_object) < 4.0

@@ -211,6 +211,23 @@ def _complete(
         relative_decrease_tolerance=params.relative_decrease_tolerance,
     )
     fit = lm.solve(problem, state, settings, stop_check)
+    retry_note = ""
+    upright = FitState(sim3.inverse(guess.T_world_object), guess.latent.copy())
+    first_reasons = plausibility.check(sim3.inverse(fit.state.T_object_world), bounds)
+    if first_reasons and not np.allclose(state.T_object_world, upright.T_object_world):
+        # A partial cap of points fits a flipped fruit about as well (measured: equal final
+        # costs), and the short hypothesis fits can start that flip. On an implausible result,
+        # refit once from the hanging pose (the reference's initialisation) and keep the
+        # plausible one.
+        problem.refresh(upright)
+        retry = lm.solve(problem, upright, settings, stop_check)
+        if not plausibility.check(sim3.inverse(retry.state.T_object_world), bounds):
+            fit = retry
+            retry_note = (
+                "; refitted from upright after an implausible fit ("
+                + "; ".join(first_reasons)
+                + ")"
+            )
     t_optimised = time.perf_counter()
     if stop_check is not None:
         stop_check()  # the mesh costs about one more iteration: not for a request already gone
@@ -236,7 +253,7 @@ def _complete(
         status = CompletionStatus.CONVERGED
     else:
         status = CompletionStatus.MAX_ITERATIONS
-    message = f"LM {fit.status.value} after {fit.iterations} iterations"
+    message = f"LM {fit.status.value} after {fit.iterations} iterations{retry_note}"
     if reasons:
         message += "; implausible: " + "; ".join(reasons)
     optimise_s = t_optimised - t_initialised
