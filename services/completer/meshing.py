@@ -116,7 +116,6 @@ def mesh_from_sdf(
     padded = np.pad(values, 1, constant_values=clamp_m)
     vertices, faces, _, _ = marching_cubes(padded, level=0.0, spacing=(resolution_m,) * 3)
     vertices += axis[0] - resolution_m
-    mesh = trimesh.Trimesh(vertices=vertices, faces=faces, process=True)
-    if mesh.volume < 0:  # outward normals whatever the winding convention of marching cubes
-        mesh.invert()
-    return mesh
+    # scikit-image's default gradient direction ("descent") winds the faces so that, with the
+    # SDF negative inside, the normals point outwards (the tests check the volume's sign).
+    return trimesh.Trimesh(vertices=vertices, faces=faces, process=True)
