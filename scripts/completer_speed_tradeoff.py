@@ -1,9 +1,11 @@
-"""Completer speed against accuracy for cheaper sampling settings (not the defaults).
+"""Completer speed against accuracy: the default sampling against the paper's.
 
 Usage: .venv/bin/python scripts/completer_speed_tradeoff.py [--count 20] [--threads 2]
+       [--first-case 0]
 
 Runs the `fruitmap bench completer` cases (wire-format input, as the benchmark completes them)
-with the default parameters and with fewer pixels / ray samples / rotation hypotheses, and prints
+with the default parameters and with the paper's pixels and ray samples (and the earlier
+defaults' rotation hypotheses and LM tolerance), all with our latent weight, and prints
 one markdown row per (species, setting): median wall time per fruit, median LM iterations, mean
 (median) chamfer, F-score@5mm, E_rot and E_tran.
 """
@@ -17,13 +19,18 @@ import time
 import numpy as np
 
 SETTINGS = {
-    "default (paper: 300+300 px, N=30, 5 hypotheses)": {},
-    "100+100 px, N=20": {"foreground_pixels": 100, "background_pixels": 100, "ray_samples": 20},
-    "100+100 px, N=20, 3 hypotheses": {
-        "foreground_pixels": 100,
-        "background_pixels": 100,
-        "ray_samples": 20,
-        "rotation_hypotheses": 3,
+    "default (100+100 px, N=20, 3 hypotheses, tol 3e-3)": {},
+    "300+300 px, N=30 (the paper's sampling)": {
+        "foreground_pixels": 300,
+        "background_pixels": 300,
+        "ray_samples": 30,
+    },
+    "300+300 px, N=30, 5 hypotheses, tol 1e-3 (the earlier defaults)": {
+        "foreground_pixels": 300,
+        "background_pixels": 300,
+        "ray_samples": 30,
+        "rotation_hypotheses": 5,
+        "relative_decrease_tolerance": 1e-3,
     },
 }
 
@@ -41,6 +48,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--count", type=int, default=20)
     parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--first-case", type=int, default=0, help="as in the benchmark")
     parser.add_argument("--species", nargs="+", default=["sweet_pepper", "strawberry"])
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
@@ -51,7 +59,7 @@ def main() -> None:
     print("|---|---|---|---|---|---|---|---|")
     for species in args.species:
         prior = load_prior(species)
-        cases = partial_fruit_cases(species, args.count)
+        cases = partial_fruit_cases(species, args.count, args.first_case)
         for case in cases:
             case.inp = input_from_request(request_from_input(case.inp))
         complete(cases[0].inp, prior)  # warm-up

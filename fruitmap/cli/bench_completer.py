@@ -51,6 +51,13 @@ def register(subparsers) -> None:
         help="species to run (repeatable; default sweet_pepper and strawberry)",
     )
     parser.add_argument("--count", type=int, default=20, help="cases per species (default 20)")
+    parser.add_argument(
+        "--first-case",
+        type=int,
+        default=0,
+        help="number of the first case (default 0: the benchmark set; e.g. 1000: a held-out set "
+        "of fresh shapes with the same visibility spread)",
+    )
     parser.add_argument("--threads", type=int, default=2, help="torch threads (default 2)")
     parser.add_argument("--device", default="cpu", help="torch device: cpu or cuda")
     parser.add_argument(
@@ -288,9 +295,9 @@ def run(args: argparse.Namespace) -> int:
     species = args.species or ["sweet_pepper", "strawberry"]
     variants = [v.strip() for v in args.variants.split(",") if v.strip()]
     unknown = [v for v in variants if v not in VARIANTS]
-    if unknown or args.count < 1 or args.repeats < 1:
+    if unknown or args.count < 1 or args.repeats < 1 or args.first_case < 0:
         raise InvalidArgumentError(
-            f"unknown variants {unknown}, or --count / --repeats < 1 "
+            f"unknown variants {unknown}, or --count / --repeats < 1, or --first-case < 0 "
             f"(variants: {', '.join(VARIANTS)})",
             reason="BAD_ARG",
         )
@@ -299,9 +306,9 @@ def run(args: argparse.Namespace) -> int:
     priors = _priors(species, args.prior, args.device)
     server = client = None
     if not args.no_grpc and "full" in variants:
-        # A separate process, as a deployed worker is: torch keeps one thread pool per calling
-        # thread, and a server thread's pool in this process slowed the in-process runs by
-        # about 45 % (measured, 1.1 -> 1.6 s per pepper).
+        # A separate process, as a deployed worker is: torch work on a second thread of this
+        # process slows torch on every other thread (a second OpenMP team; measured 1.1 -> 1.6 s
+        # per pepper, scripts/openmp_team_effect.py).
         server, port = _start_server_process(args)
         client = CompleterClient(f"127.0.0.1:{port}", timeout_s=600.0)
 
@@ -315,7 +322,7 @@ def run(args: argparse.Namespace) -> int:
                 return complete(inp, prior, device=args.device)
 
             generated = time.perf_counter()
-            cases = partial_fruit_cases(name, args.count)
+            cases = partial_fruit_cases(name, args.count, args.first_case)
             for case in cases:
                 # What a client sends (float32 points, millimetre depth PNGs), so that the
                 # in-process and the gRPC runs complete exactly the same input.
@@ -403,6 +410,8 @@ def _git_commit() -> str:
 
 def _argv_text(args) -> str:
     parts = [f"--count {args.count}", f"--threads {args.threads}", f"--repeats {args.repeats}"]
+    if args.first_case:
+        parts.append(f"--first-case {args.first_case}")
     parts += [f"--species {s}" for s in args.species or []]
     if args.device != "cpu":
         parts.append(f"--device {args.device}")

@@ -179,13 +179,14 @@ def _camera_arc(rng, species: str, centre: np.ndarray):
     return eyes, towards_camera / np.linalg.norm(towards_camera)
 
 
-def make_case(species: str, index: int, count: int) -> PartialFruitCase:
-    """Case `index` of a set of `count`: its visibility target is spread over 30-90 %."""
+def make_case(species: str, index: int, count: int, first: int = 0) -> PartialFruitCase:
+    """Case `index` of a set of `count` starting at case number `first`: its visibility target
+    is spread over 30-90 % within the set, its seed is the case number's."""
     from fruitmap.evaluation.metrics import sample_surface
     from fruitmap.shapes.procedural import generate_fruit
     from fruitmap.view_crops import crop_view
 
-    seed = SCENE_SEEDS.start + SEED_OFFSET + index
+    seed = SCENE_SEEDS.start + SEED_OFFSET + first + index
     rng = np.random.default_rng(seed)
     fruit_object = generate_fruit(species, seed)
     radius_m = float(np.linalg.norm(fruit_object.vertices, axis=1).max())
@@ -227,7 +228,7 @@ def make_case(species: str, index: int, count: int) -> PartialFruitCase:
     observed = [back_project(v.K, v.T_world_camera, v.depth_m, v.mask) for v in views]
     points = voxel_downsample(np.vstack(observed), VOXEL_M)
     return PartialFruitCase(
-        name=f"{species}-{index:02d}",
+        name=f"{species}-{first + index:02d}",
         species=species,
         seed=seed,
         T_world_object=T_world_object,
@@ -237,6 +238,9 @@ def make_case(species: str, index: int, count: int) -> PartialFruitCase:
     )
 
 
-def partial_fruit_cases(species: str, count: int = 20) -> list[PartialFruitCase]:
-    """The benchmark's fixed cases of `species` (the same for the same `count`)."""
-    return [make_case(species, index, count) for index in range(count)]
+def partial_fruit_cases(species: str, count: int = 20, first: int = 0) -> list[PartialFruitCase]:
+    """The benchmark's fixed cases of `species` (the same for the same `count` and `first`).
+
+    `first` > 0 gives another set of fresh shapes with the same visibility spread, e.g. to check
+    on cases no setting was chosen on (`fruitmap bench completer --first-case 1000`)."""
+    return [make_case(species, index, count, first) for index in range(count)]
