@@ -1,8 +1,8 @@
 """The worker's warm-up decodes only on the completion thread, never on the caller's.
 
-One torch parallel op on a process's main thread made torch's parallel ops on every other thread
-2-4x slower (docs/benchmarks.md, "gRPC overhead"), so the warm-up (mean-shape mesh included)
-must run entirely where the completions run.
+One torch parallel op on a process's main thread made completions on another thread twice as
+slow (docs/benchmarks.md, scripts/openmp_team_effect.py), so the warm-up (mean-shape mesh
+included) must run entirely where the completions run.
 """
 
 from __future__ import annotations

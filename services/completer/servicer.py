@@ -34,10 +34,9 @@ class CompleterServicer(completer_pb2_grpc.CompleterServiceServicer):
         self._active = 0
         self._lock = threading.Lock()
         # Every completion (and the whole warm-up) runs on these threads, never on gRPC's
-        # handler threads or the main thread: each thread that runs a torch parallel op gets
-        # its own OpenMP team, and once a second one existed (measured: one op on the main
-        # thread) torch's parallel ops ran 2-4x slower on every other thread. This keeps one
-        # team per slot, warmed by the warm-up.
+        # handler threads or the main thread: after one torch parallel op on the main thread,
+        # completions on another thread took twice as long (scripts/openmp_team_effect.py;
+        # presumably a second OpenMP thread team). The warm-up warms the threads that serve.
         self._completion_threads = ThreadPoolExecutor(
             max_workers=max_concurrent, thread_name_prefix="completion"
         )

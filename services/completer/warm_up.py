@@ -30,8 +30,8 @@ def warm_up(prior_store, run=None, device: str = "cpu") -> None:
     for prior in prior_store.all():
         start = time.perf_counter()
         # All of it, the mean-shape mesh included, on the thread that `run` uses: one torch
-        # parallel op on the main thread slowed every later completion thread 2-4x (measured,
-        # docs/benchmarks.md "gRPC overhead").
+        # parallel op on the main thread made later completions on another thread twice as
+        # slow (docs/benchmarks.md, scripts/openmp_team_effect.py).
         run(_warm_up_prior, prior, device=device)
         _log.info("warm-up %s: %.2f s", prior.species, time.perf_counter() - start)
 
