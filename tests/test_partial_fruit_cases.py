@@ -31,6 +31,13 @@ def test_case_is_a_valid_partial_view_of_its_fruit(species, index):
     assert len(decoded.views) == VIEWS
 
 
+def test_held_out_cases_are_other_shapes_with_their_own_names():
+    benchmark, held_out = make_case("strawberry", 3, 20), make_case("strawberry", 3, 20, 1000)
+    assert held_out.seed == benchmark.seed + 1000 and held_out.seed in SCENE_SEEDS
+    assert held_out.name == "strawberry-1003" and benchmark.name == "strawberry-03"
+    assert not np.allclose(held_out.T_world_object, benchmark.T_world_object)
+
+
 def test_cases_are_fixed():
     first, second = make_case("strawberry", 3, 20), make_case("strawberry", 3, 20)
     np.testing.assert_array_equal(first.inp.points_world, second.inp.points_world)
