@@ -44,3 +44,20 @@ def test_empty_shape_is_a_fitting_error() -> None:
 
     with pytest.raises(FittingError):
         mesh_from_sdf(Outside(), prior.latent_mean, radius_m=0.04, clamp_m=0.05, resolution_m=0.004)
+
+
+def test_nodes_on_the_surface_still_give_a_watertight_float32_world_mesh() -> None:
+    """A sphere whose radius is a whole number of steps has grid nodes exactly on it; moved to
+    the world (1 m away) and stored as float32, its mesh must stay closed."""
+    import trimesh
+
+    from fruitmap.priors.meshing import surface_mesh
+
+    step = 0.002
+    axis = step * np.arange(-20, 21)
+    x, y, z = np.meshgrid(axis, axis, axis, indexing="ij")
+    values = np.sqrt(x * x + y * y + z * z) - 10 * step
+    mesh = surface_mesh(values, axis[0], step, clamp_m=0.1)
+    world = (np.asarray(mesh.vertices) + np.array([0.7, -0.3, 1.1])).astype(np.float32)
+    stored = trimesh.Trimesh(vertices=world, faces=mesh.faces, process=True)
+    assert stored.is_watertight and stored.volume > 0

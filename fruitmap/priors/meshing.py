@@ -44,21 +44,37 @@ def sdf_grid(prior: ShapePrior, latent, resolution_m: float) -> tuple[np.ndarray
 def mesh_from_latent(prior: ShapePrior, latent, resolution_m: float) -> trimesh.Trimesh:
     """The zero level set of D(., latent) as a closed triangle mesh, object frame, metres.
 
-    The grid is padded by one layer of "outside" so a shape that touches the bound stays closed;
     FittingError (reason EMPTY_SHAPE) if the SDF has no zero crossing on the grid.
+    """
+    axis, values = sdf_grid(prior, latent, resolution_m)
+    return surface_mesh(values, axis[0], resolution_m, prior.clamp_distance_m)
+
+
+def surface_mesh(
+    values: np.ndarray, origin_m: float, resolution_m: float, clamp_m: float
+) -> trimesh.Trimesh:
+    """Marching cubes of an SDF grid (G,G,G) whose node (0,0,0) is at (origin_m,)*3, object frame.
+
+    The grid is padded by one layer of "outside" so a shape that touches the bound stays closed.
+    Values within 1e-3 of a grid step of zero are pushed to +-1e-3 step first: a node exactly
+    on the surface puts several vertices at (almost) the same place, and once a mesh is moved
+    to the world and stored as float32 they coincide and the mesh is no longer watertight
+    (seen once in the demo). The surface moves by at most ~1e-3 of a step.
     """
     from skimage.measure import marching_cubes
 
-    axis, values = sdf_grid(prior, latent, resolution_m)
     if not (values.min() < 0 < values.max()):
         raise FittingError(
-            "the decoded SDF has no zero crossing inside the radius bound (no surface)",
+            "the SDF has no zero crossing inside the radius bound (no surface)",
             reason="EMPTY_SHAPE",
         )
-    padded = np.pad(values, 1, constant_values=prior.clamp_distance_m)
+    values = np.array(values, dtype=np.float64)
+    delta = 1e-3 * resolution_m
+    near_zero = np.abs(values) < delta
+    values[near_zero] = np.where(values[near_zero] < 0.0, -delta, delta)
+    padded = np.pad(values, 1, constant_values=clamp_m)
     vertices, faces, _, _ = marching_cubes(padded, level=0.0, spacing=(resolution_m,) * 3)
-    vertices += axis[0] - resolution_m
-    mesh = trimesh.Trimesh(vertices=vertices, faces=faces, process=True)
-    if mesh.volume < 0:  # marching-cubes winding depends on the sign convention: outward normals
-        mesh.invert()
-    return mesh
+    vertices += origin_m - resolution_m
+    # scikit-image's default gradient direction ("descent") winds the faces so that, with the
+    # SDF negative inside, the normals point outwards (the tests check the volume's sign).
+    return trimesh.Trimesh(vertices=vertices, faces=faces, process=True)

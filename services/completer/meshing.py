@@ -18,7 +18,8 @@ import numpy as np
 import trimesh
 
 from fruitmap.completer.decoding import bind_latent
-from fruitmap.errors import FittingError, InvalidArgumentError
+from fruitmap.errors import InvalidArgumentError
+from fruitmap.priors.meshing import surface_mesh
 
 
 def _straddled_cells(lattice: np.ndarray) -> np.ndarray:
@@ -58,7 +59,6 @@ def mesh_from_sdf(
 ) -> trimesh.Trimesh:
     """Zero level set of the decoder's SDF for `latent` on a grid over +-radius_m (object frame)."""
     from scipy.ndimage import binary_dilation
-    from skimage.measure import marching_cubes
 
     if not resolution_m > 0:
         raise InvalidArgumentError(
@@ -108,14 +108,4 @@ def mesh_from_sdf(
         origin_values = finer[np.ix_(origin, origin, origin)]
         finer[unknown] = np.sign(origin_values[unknown]) * clamp_m
         step = half
-    if not (values.min() < 0.0 < values.max()):
-        raise FittingError(
-            "the fitted SDF has no zero crossing inside the radius bound (no surface)",
-            reason="EMPTY_SHAPE",
-        )
-    padded = np.pad(values, 1, constant_values=clamp_m)
-    vertices, faces, _, _ = marching_cubes(padded, level=0.0, spacing=(resolution_m,) * 3)
-    vertices += axis[0] - resolution_m
-    # scikit-image's default gradient direction ("descent") winds the faces so that, with the
-    # SDF negative inside, the normals point outwards (the tests check the volume's sign).
-    return trimesh.Trimesh(vertices=vertices, faces=faces, process=True)
+    return surface_mesh(values, axis[0], resolution_m, clamp_m)
