@@ -33,6 +33,7 @@ from fruitmap.completer.types import (
     CompletionStatus,
     StopCheck,
 )
+from fruitmap.completer.view_consistency import contradicted_points
 from fruitmap.errors import FittingError
 from fruitmap.geometry import sim3
 from fruitmap.species import species_info
@@ -153,8 +154,15 @@ def _complete(
     # 1. Initialisation: cleaned points, box-based pose, mean latent, rotation hypotheses.
     cameras = np.array([np.asarray(v.T_world_camera)[:3, 3] for v in inp.views]).reshape(-1, 3)
     bounds = plausibility.bounds_for(info.height_range_m, mean_shape_extent(prior).height_m)
+    points_world = np.asarray(inp.points_world, dtype=np.float64)
+    if params.view_consistency and inp.views:
+        contradicted = contradicted_points(points_world, inp.views)
+        # Only a clean-up: if the views contradicted nearly everything (e.g. poses that do not
+        # match the points), the points are kept as they are.
+        if np.count_nonzero(~contradicted) >= max(10, len(points_world) // 2):
+            points_world = points_world[~contradicted]
     guess = initial_guess(
-        np.asarray(inp.points_world, dtype=np.float64),
+        points_world,
         cameras,
         prior,
         cluster_eps_m=params.cluster_eps_m,
