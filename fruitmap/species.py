@@ -26,11 +26,15 @@ class SpeciesInfo:
     # Huber threshold of the completer's surface term (the reference's 1 cm for every species
     # let stray leaf points pull strawberries; docs/completer.md, "Surface Huber threshold").
     surface_huber_m: float
+    # Whether the completer drops submap points that its views contradict (view_consistency.py):
+    # it helped strawberries (leaf points next to a small fruit) and cost peppers 10 % time for
+    # no accuracy (docs/completer.md, "View consistency").
+    view_consistency: bool
 
 
 SPECIES: dict[str, SpeciesInfo] = {
-    "sweet_pepper": SpeciesInfo("sweet_pepper", 0.08, 0.1, 0.002, (0.060, 0.120), 0.005),
-    "strawberry": SpeciesInfo("strawberry", 0.04, 0.05, 0.001, (0.020, 0.050), 0.003),
+    "sweet_pepper": SpeciesInfo("sweet_pepper", 0.08, 0.1, 0.002, (0.060, 0.120), 0.005, False),
+    "strawberry": SpeciesInfo("strawberry", 0.04, 0.05, 0.001, (0.020, 0.050), 0.003, True),
 }
 
 # Disjoint seed ranges, so that no shape used to train a prior is ever used to evaluate it.

@@ -142,6 +142,8 @@ def _complete(
     params = inp.params
     if params.surface_huber_m is None:
         params = dataclasses.replace(params, surface_huber_m=info.surface_huber_m)
+    if params.view_consistency is None:
+        params = dataclasses.replace(params, view_consistency=info.view_consistency)
     decoder = _decoder_on(prior, device)
     rng = np.random.default_rng(params.seed)
     uses_views = bool(inp.views) and (params.use_depth_term or params.use_mask_term)

@@ -72,8 +72,8 @@ class CompletionParams:
     background_padding_px: int = 20
     cluster_eps_m: float = 0.01
     # Drop the points that a view contradicts (seen through, or seen but not in the mask) before
-    # the cluster clean-up (view_consistency.py).
-    view_consistency: bool = True
+    # the cluster clean-up (view_consistency.py); None = the species' default (fruitmap.species).
+    view_consistency: bool | None = None
     # LM stops when an accepted step lowers the cost by less than this fraction, or when two
     # linearisations in a row gain less than it over the best cost so far (3e-3 took 30 % fewer
     # iterations than 1e-3 at equal accuracy on the benchmark cases).
