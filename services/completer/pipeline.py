@@ -225,10 +225,10 @@ def _complete(
     upright = FitState(sim3.inverse(guess.T_world_object), guess.latent.copy())
     first_reasons = plausibility.check(sim3.inverse(fit.state.T_object_world), bounds)
     if first_reasons and not np.allclose(state.T_object_world, upright.T_object_world):
-        # A partial cap of points fits a flipped fruit about as well (measured: equal final
-        # costs), and the short hypothesis fits can start that flip. On an implausible result,
-        # refit once from the hanging pose (the reference's initialisation) and keep the
-        # plausible one.
+        # A partial cap of points fits a flipped fruit about as well (two of three flipped
+        # benchmark strawberries: final costs within 3 %), and the short hypothesis fits can
+        # start that flip. On an implausible result, refit once from the hanging pose (the
+        # reference's initialisation) and keep the refit if it is plausible.
         problem.refresh(upright)
         retry = lm.solve(problem, upright, settings, stop_check)
         if not plausibility.check(sim3.inverse(retry.state.T_object_world), bounds):
