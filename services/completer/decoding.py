@@ -5,7 +5,7 @@ derivatives w.r.t. each point and the latent in one backward pass (rows are inde
 single vector-Jacobian product gives every per-point gradient). This module only moves arrays
 between numpy (float64, the solver's bookkeeping) and the decoder's torch dtype and device.
 
-`bind_latent` prepares a decoder for one latent once (SdfDecoder.bind): the ray tracing of one
+`BoundSdf` prepares a decoder for one latent once (SdfDecoder.bind): the ray tracing of one
 evaluation makes ~15 small decoder calls, where the per-call set-up was a measurable share.
 """
 
@@ -60,6 +60,10 @@ def evaluate_sdf(decoder: Any, points_object: np.ndarray, latent: np.ndarray) ->
         sdf, grad_point, grad_latent = decoder.sdf_and_jacobians(points_t, latent_t)
     else:
         sdf, grad_point, grad_latent = decoder.sdf_and_jacobians(points_object, latent)
+    return _samples(n, sdf, grad_point, grad_latent)
+
+
+def _samples(n: int, sdf: Any, grad_point: Any, grad_latent: Any) -> SdfSamples:
     return SdfSamples(
         _to_numpy(sdf).reshape(n), _to_numpy(grad_point).reshape(n, 3), _to_numpy(grad_latent)
     )
@@ -81,7 +85,8 @@ def evaluate_sdf_values(decoder: Any, points_object: np.ndarray, latent: np.ndar
 
 
 class BoundSdf:
-    """`values(points)` and `samples(points)` (numpy in, numpy out) for one fixed latent."""
+    """The decoder prepared for many calls with one latent: `values(points)` and
+    `samples(points)`, numpy in, numpy out."""
 
     def __init__(self, decoder: Any, latent: np.ndarray):
         self._decoder = decoder
@@ -112,12 +117,4 @@ class BoundSdf:
         n = len(points_object)
         if self._bound is None or n == 0:
             return evaluate_sdf(self._decoder, points_object, self._latent)
-        sdf, grad_point, grad_latent = self._bound.sdf_and_jacobians(self._tensor(points_object))
-        return SdfSamples(
-            _to_numpy(sdf).reshape(n), _to_numpy(grad_point).reshape(n, 3), _to_numpy(grad_latent)
-        )
-
-
-def bind_latent(decoder: Any, latent: np.ndarray) -> BoundSdf:
-    """The decoder prepared for many calls with one latent."""
-    return BoundSdf(decoder, latent)
+        return _samples(n, *self._bound.sdf_and_jacobians(self._tensor(points_object)))

@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 import trimesh
 
-from fruitmap.completer.decoding import bind_latent
+from fruitmap.completer.decoding import BoundSdf
 from fruitmap.errors import InvalidArgumentError
 from fruitmap.priors.meshing import surface_mesh
 
@@ -75,7 +75,7 @@ def mesh_from_sdf(
             f"mesh resolution {resolution_m} m needs {count}^3 grid nodes", reason="BAD_RESOLUTION"
         )
     axis = -radius_m + resolution_m * np.arange(count)
-    sdf = bind_latent(decoder, latent)
+    sdf = BoundSdf(decoder, latent)
     values = np.full((count,) * 3, np.nan)
     coarse = values[::f, ::f, ::f]  # a view: writing it fills `values`
     nodes = np.stack(np.meshgrid(axis[::f], axis[::f], axis[::f], indexing="ij"), -1)

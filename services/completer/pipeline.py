@@ -229,8 +229,7 @@ def _complete(
         # benchmark strawberries: final costs within 3 %), and the short hypothesis fits can
         # start that flip. On an implausible result, refit once from the hanging pose (the
         # reference's initialisation) and keep the refit if it is plausible.
-        problem.refresh(upright)
-        retry = lm.solve(problem, upright, settings, stop_check)
+        retry = lm.solve(problem, upright, settings, stop_check)  # solve re-places the rays
         if not plausibility.check(sim3.inverse(retry.state.T_object_world), bounds):
             fit = retry
             retry_note = (

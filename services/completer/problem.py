@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from fruitmap.completer.decoding import SdfSamples, bind_latent
+from fruitmap.completer.decoding import BoundSdf, SdfSamples
 from fruitmap.completer.rendering import RenderBlock
 from fruitmap.completer.residual_block import POSE_DOF, FitState, ResidualBlock, TermRows
 from fruitmap.geometry import sim3, so3
@@ -70,7 +70,7 @@ class CompletionProblem:
     def evaluate(self, state: FitState) -> Linearisation:
         """Residual rows at `state` from SDF values only (no Jacobians)."""
         counter = [0]
-        bound = bind_latent(self.decoder, state.latent)
+        bound = BoundSdf(self.decoder, state.latent)
 
         def sdf_values(points: np.ndarray) -> np.ndarray:
             counter[0] += len(points)
@@ -89,7 +89,7 @@ class CompletionProblem:
             raise RuntimeError("linearise() needs the most recent evaluation of the problem")
         queries = [block.jacobian_points() for block in self.blocks]
         counts = [len(q) for q in queries]
-        samples = bind_latent(self.decoder, lin.state.latent).samples(np.concatenate(queries))
+        samples = BoundSdf(self.decoder, lin.state.latent).samples(np.concatenate(queries))
         self.decoded_jacobians += len(samples.sdf)
         jacobians: list[np.ndarray] = []
         start = 0
