@@ -6,7 +6,7 @@ oriented by construction:
 1. a star-shaped surface r(d) > 0 over the unit directions d of an icosphere (a positive radius
    per direction cannot self-intersect, and keeps the sphere's faces and their orientation);
 2. smooth maps of R^3 that are injective with a positive Jacobian (anisotropic scale, a taper
-   that scales x, y by a positive function of z, a bend that shifts x by a function of z): an
+   that scales x, y by a positive function of z, a bow that shifts x, y by a function of z): an
    embedded surface stays embedded and keeps its orientation;
 3. a uniform scale to the target height and a shift that puts the bounding-box centre at the
    origin (the object frame of the design brief).
@@ -78,10 +78,19 @@ def taper_xy(vertices: np.ndarray, scale_of_z: Callable[[np.ndarray], np.ndarray
     return out
 
 
-def bend(vertices: np.ndarray, offset_of_z: Callable[[np.ndarray], np.ndarray], angle_rad: float):
-    """Shift each point sideways (along the in-plane direction `angle_rad`) by f(z): a shear
-    that depends on z only, so it is a bijection with unit Jacobian determinant."""
-    offset = offset_of_z(vertices[:, 2])
+def bow(vertices: np.ndarray, amount: float, angle_rad: float) -> np.ndarray:
+    """Bow the centre line sideways (along the in-plane direction `angle_rad`) by up to `amount`
+    at mid-height, parabolically, with zero offset at the lowest and highest z.
+
+    Both ends stay on the z axis, so a bent fruit still points along +z: its tip-to-top axis is
+    the frame's axis, the one rotation errors are measured on. (Shifting only the tip would lean
+    that axis away from +z, and no fit could tell the lean from a tilt.) A shift of x, y by a
+    function of z is a bijection with unit Jacobian determinant.
+    """
+    z = vertices[:, 2]
+    z_low, z_high = float(z.min()), float(z.max())
+    t = (2.0 * z - z_low - z_high) / (z_high - z_low)
+    offset = amount * (1.0 - t**2)
     out = vertices.copy()
     out[:, 0] += offset * np.cos(angle_rad)
     out[:, 1] += offset * np.sin(angle_rad)

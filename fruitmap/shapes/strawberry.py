@@ -104,5 +104,5 @@ def strawberry_from_params(p: StrawberryParams) -> trimesh.Trimesh:
             + (1.0 - p.tip_width) * np.clip((z + 1.0) / 2.0, 0.0, 1.0) ** p.taper_exponent
         ),
     )
-    vertices = radial_mesh.bend(vertices, lambda z: p.bend * (z - 1.0) ** 2, p.bend_angle_rad)
+    vertices = radial_mesh.bow(vertices, p.bend, p.bend_angle_rad)
     return radial_mesh.finish_mesh(vertices, p.height_m)

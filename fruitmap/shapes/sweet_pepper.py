@@ -138,5 +138,5 @@ def sweet_pepper_from_params(p: SweetPepperParams) -> trimesh.Trimesh:
     vertices = radial_mesh.taper_xy(
         vertices, lambda z: p.taper + (1.0 - p.taper) * np.clip(0.5 * (z + 1.0), 0.0, 1.0) ** 0.8
     )
-    vertices = radial_mesh.bend(vertices, lambda z: p.bend * (z - 1.0) ** 2, p.bend_angle_rad)
+    vertices = radial_mesh.bow(vertices, p.bend, p.bend_angle_rad)
     return radial_mesh.finish_mesh(vertices, p.height_m)
