@@ -105,9 +105,23 @@ def split(T: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
 
 
 def inverse(T: np.ndarray) -> np.ndarray:
-    """T^-1 = [[R^T / s, -R^T t / s], [0, 1]]."""
-    scale, R, t = split(T)
-    return from_parts(1.0 / scale, R.T, -(R.T @ t) / scale)
+    """T^-1 = [[R^T / s, -R^T t / s], [0, 1]], computed as A^T / s^2 with A = s R.
+
+    No re-projection onto SO(3) (an SVD): the solver inverts poses hundreds of times per fit,
+    and A^T / s^2 is exact for any scaled rotation.
+    """
+    T = np.asarray(T, dtype=np.float64)
+    if T.shape != (4, 4):
+        raise ValueError(f"T must be 4x4, got {T.shape}")
+    A = T[:3, :3]
+    determinant = float(np.linalg.det(A))
+    if not determinant > 0.0:
+        raise ValueError("the rotation block of a Sim(3) matrix must have a positive determinant")
+    A_inverse = A.T / determinant ** (2.0 / 3.0)
+    out = np.eye(4)
+    out[:3, :3] = A_inverse
+    out[:3, 3] = -(A_inverse @ T[:3, 3])
+    return out
 
 
 def act(T: np.ndarray, points: np.ndarray) -> np.ndarray:
