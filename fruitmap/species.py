@@ -30,11 +30,17 @@ class SpeciesInfo:
     # it helped strawberries (leaf points next to a small fruit) and cost peppers 10 % time for
     # no accuracy (docs/completer.md, "View consistency").
     view_consistency: bool
+    # Weight w_r of the completer's latent regulariser w_r ||z||^2 for the shipped prior (the
+    # paper: 0.0005). It depends on the prior's code scale; measured per prior on the benchmark
+    # cases (docs/completer.md, "Latent weight").
+    latent_weight: float
 
 
 SPECIES: dict[str, SpeciesInfo] = {
-    "sweet_pepper": SpeciesInfo("sweet_pepper", 0.08, 0.1, 0.002, (0.060, 0.120), 0.005, False),
-    "strawberry": SpeciesInfo("strawberry", 0.04, 0.05, 0.001, (0.020, 0.050), 0.003, True),
+    "sweet_pepper": SpeciesInfo(
+        "sweet_pepper", 0.08, 0.1, 0.002, (0.060, 0.120), 0.005, False, 3e-5
+    ),
+    "strawberry": SpeciesInfo("strawberry", 0.04, 0.05, 0.001, (0.020, 0.050), 0.003, True, 2e-4),
 }
 
 # Disjoint seed ranges, so that no shape used to train a prior is ever used to evaluate it.

@@ -114,6 +114,20 @@ def test_recovers_known_shape_and_pose_from_clean_views(prior, scene) -> None:
     assert abs(result.scale - sim3.split(result.T_world_object)[0]) < 1e-9
 
 
+def test_a_given_start_pose_replaces_the_hypotheses(prior, scene) -> None:
+    """With no LM iteration allowed, the result is exactly the start pose (mean latent)."""
+    T_world_object, _, points, views = scene
+    start = sim3.from_parts(1.0, so3.exp([0.0, 0.3, 0.0]), T_world_object[:3, 3] + 0.004)
+    result = complete(
+        CompletionInput("sweet_pepper", points, views, _params(max_iterations=0)),
+        prior,
+        start_T_world_object=start,
+    )
+    assert result.iterations == 0
+    np.testing.assert_allclose(result.T_world_object, start, atol=1e-12)
+    np.testing.assert_allclose(result.latent, prior.latent_mean, atol=1e-12)
+
+
 def test_points_only_completion_without_views(prior, scene) -> None:
     T_world_object, _, points, _ = scene
     result = complete(CompletionInput("sweet_pepper", points, [], _params()), prior)

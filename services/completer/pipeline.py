@@ -122,8 +122,15 @@ def complete(
     *,
     stop_check: StopCheck | None = None,
     device: str = "cpu",
+    start_T_world_object: np.ndarray | None = None,
 ) -> CompletionResult:
-    """Shape, Sim(3) pose and mesh of one fruit from its submap points and views."""
+    """Shape, Sim(3) pose and mesh of one fruit from its submap points and views.
+
+    `start_T_world_object` (optional) replaces the rotation hypotheses: the joint fit starts
+    from that pose with the mean latent (e.g. a pose known from an earlier completion, or the
+    true pose in a diagnostic). The point clean-up, the admissible region and the refit from
+    the hanging pose are unchanged.
+    """
     # The solver's matrices are small (a few thousand rows x 39): a multi-threaded BLAS only
     # adds synchronisation, which on a busy 2-core machine cost up to 100x (measured: 8000 x 39
     # normal equations 360 ms with OpenBLAS threads vs 3 ms with one). The decoder's torch
@@ -131,11 +138,18 @@ def complete(
     from threadpoolctl import threadpool_limits
 
     with threadpool_limits(limits=1, user_api="blas"):
-        return _complete(inp, prior, stop_check=stop_check, device=device)
+        return _complete(
+            inp, prior, stop_check=stop_check, device=device, start=start_T_world_object
+        )
 
 
 def _complete(
-    inp: CompletionInput, prior, *, stop_check: StopCheck | None, device: str
+    inp: CompletionInput,
+    prior,
+    *,
+    stop_check: StopCheck | None,
+    device: str,
+    start: np.ndarray | None = None,
 ) -> CompletionResult:
     t_start = time.perf_counter()
     info = species_info(inp.species)
@@ -144,6 +158,8 @@ def _complete(
         params = dataclasses.replace(params, surface_huber_m=info.surface_huber_m)
     if params.view_consistency is None:
         params = dataclasses.replace(params, view_consistency=info.view_consistency)
+    if params.latent_weight is None:
+        params = dataclasses.replace(params, latent_weight=info.latent_weight)
     decoder = _decoder_on(prior, device)
     rng = np.random.default_rng(params.seed)
     uses_views = bool(inp.views) and (params.use_depth_term or params.use_mask_term)
@@ -174,7 +190,10 @@ def _complete(
     if len(points) > params.surface_points:
         points = points[rng.choice(len(points), params.surface_points, replace=False)]
     admissible = _admissible_region(decoder, guess, prior, bounds)
-    state = _best_hypothesis(decoder, guess, prior, points, params, stop_check, admissible)
+    if start is None:
+        state = _best_hypothesis(decoder, guess, prior, points, params, stop_check, admissible)
+    else:
+        state = FitState(sim3.inverse(np.asarray(start, dtype=np.float64)), guess.latent.copy())
     t_initialised = time.perf_counter()
 
     # 2. Joint optimisation of pose and latent (paper Sec. III-C).

@@ -33,11 +33,10 @@ class CompletionParams:
     surface_weight: float = 1.0
     depth_weight: float = 0.05
     mask_weight: float = 0.0002
-    # Paper: 0.0005. Our priors' training codes have norm ~0.5, and at 0.0005 ||z||^2 outweighs
-    # all data terms: measured on the benchmark cases (scripts/completer_latent_weight_study.py,
-    # docs/completer.md) 0.0002 is better for sweet pepper on every metric and equal for
-    # strawberry.
-    latent_weight: float = 0.0002
+    # None = the species' value (fruitmap.species: 3e-5 sweet pepper, 2e-4 strawberry; the
+    # paper: 0.0005). At the paper's weight ||z||^2 outweighs the data terms with our priors;
+    # the weight depends on the prior and was measured for each shipped one (docs/completer.md).
+    latent_weight: float | None = None
     max_iterations: int = 50
     surface_points: int = 2000
     # Paper: G_f = G_b = 300 pixels per view, N = 30 samples per ray. On a 2-core CPU that costs

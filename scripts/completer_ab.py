@@ -1,0 +1,103 @@
+"""A/B of two priors or two parameter sets on the benchmark cases, interleaved per case.
+
+Usage: .venv/bin/python scripts/completer_ab.py --species sweet_pepper [--first-case 0]
+       [--count 20] [--repeats 3] [--prior-a FILE] [--prior-b FILE]
+       [--params-a JSON] [--params-b JSON] [--threads 2]
+
+This host's speed drifts by up to 30 % within minutes, so two benchmark runs one after the other
+can differ more than the change under test. Here every case is completed A, B, A, B, ...
+(`--repeats` times each, in one process, wire-format input as in `fruitmap bench completer`);
+the drift hits both arms alike. Prints one markdown row per arm: median time per fruit, the
+median of the per-case time ratios B / A, median LM iterations, and the mean (median) chamfer,
+F-score@5mm, E_rot and E_tran. Priors default to the shipped one; params are
+`CompletionParams` overrides, e.g. '{"relative_decrease_tolerance": 0.01}'.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import statistics
+
+import numpy as np
+
+
+def main() -> None:
+    import torch
+
+    from fruitmap.completer.pipeline import complete
+    from fruitmap.completer.request_codec import input_from_request, request_from_input
+    from fruitmap.completer.types import CompletionParams
+    from fruitmap.evaluation import metrics
+    from fruitmap.evaluation.partial_fruit_cases import partial_fruit_cases
+    from fruitmap.priors.prior import load_prior
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--species", default="sweet_pepper")
+    parser.add_argument("--first-case", type=int, default=0)
+    parser.add_argument("--count", type=int, default=20)
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--threads", type=int, default=2)
+    for arm in ("a", "b"):
+        parser.add_argument(f"--prior-{arm}", help="prior name or file (default: shipped)")
+        parser.add_argument(f"--params-{arm}", default="{}", help="CompletionParams overrides")
+    args = parser.parse_args()
+    torch.set_num_threads(args.threads)
+
+    arms = {}
+    for arm in ("a", "b"):
+        prior = load_prior(getattr(args, f"prior_{arm}") or args.species)
+        overrides = json.loads(getattr(args, f"params_{arm}"))
+        arms[arm] = (prior, dataclasses.replace(CompletionParams(), **overrides))
+    cases = partial_fruit_cases(args.species, args.count, args.first_case)
+    for case in cases:
+        case.inp = input_from_request(request_from_input(case.inp))
+
+    def run(case, arm):
+        prior, params = arms[arm]
+        return complete(dataclasses.replace(case.inp, params=params), prior)
+
+    for arm in arms:  # untimed warm-up: lazy imports, caches, thread pools
+        run(cases[0], arm)
+    rows: dict[str, list] = {"a": [], "b": []}
+    for case in cases:
+        times: dict[str, list] = {"a": [], "b": []}
+        last = {}
+        for _ in range(args.repeats):
+            for arm in arms:
+                last[arm] = run(case, arm)
+                times[arm].append(last[arm].timings["total_s"])
+        for arm, result in last.items():
+            shape = metrics.shape_metrics((result.vertices_world, result.faces), case.mesh_world)
+            rows[arm].append(
+                (
+                    statistics.median(times[arm]),
+                    result.iterations,
+                    shape["chamfer_mm"],
+                    100.0 * shape["fscore"],
+                    metrics.rotation_error_deg(result.T_world_object, case.T_world_object),
+                    metrics.translation_error_mm(result.T_world_object, case.T_world_object),
+                )
+            )
+    a, b = np.array(rows["a"]), np.array(rows["b"])
+    ratio = float(np.median(b[:, 0] / a[:, 0]))
+    print(
+        "| arm | prior | params | median s / fruit | B / A time | iterations "
+        "| chamfer mm | F@5mm % | E_rot deg | E_tran mm |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for arm, values, shown_ratio in (("A", a, 1.0), ("B", b, ratio)):
+        prior_name = getattr(args, f"prior_{arm.lower()}") or "shipped"
+        params = getattr(args, f"params_{arm.lower()}")
+        accuracy = " | ".join(
+            f"{values[:, i].mean():.2f} ({np.median(values[:, i]):.2f})" for i in range(2, 6)
+        )
+        print(
+            f"| {arm} | {prior_name} | `{params}` | {np.median(values[:, 0]):.3f} "
+            f"| {shown_ratio:.3f} | {np.median(values[:, 1]):.0f} | {accuracy} |"
+        )
+
+
+if __name__ == "__main__":
+    main()

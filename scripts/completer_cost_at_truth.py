@@ -1,0 +1,72 @@
+"""Is a bad fit the solver's fault or the objective's? Fit again, starting at the true pose.
+
+Usage: .venv/bin/python scripts/completer_cost_at_truth.py --species strawberry --first-case 1000
+       [--count 20] [--variants full,no_depth] [--threads 2]
+
+For each `fruitmap bench completer` case (wire-format input, as the benchmark completes it) and
+variant, the completer runs twice: from its own initialisation, and from the true pose with the
+mean latent (`complete(..., start_T_world_object=...)`). Same rays, same points, same terms.
+If the fit from the truth ends at a LOWER cost than the default fit, the default fit missed a
+better minimum (initialisation or solver); if it ends HIGHER while being closer to the truth,
+the objective itself prefers the wrong pose (data or prior). Prints one markdown row per case
+and variant: E_rot, chamfer and final cost of both fits, and the per-term costs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+
+from fruitmap.cli.bench_completer import VARIANTS
+
+
+def main() -> None:
+    import torch
+
+    from fruitmap.completer.pipeline import complete
+    from fruitmap.completer.request_codec import input_from_request, request_from_input
+    from fruitmap.completer.types import CompletionParams
+    from fruitmap.evaluation import metrics
+    from fruitmap.evaluation.partial_fruit_cases import partial_fruit_cases
+    from fruitmap.priors.prior import load_prior
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--species", default="strawberry")
+    parser.add_argument("--first-case", type=int, default=0)
+    parser.add_argument("--count", type=int, default=20)
+    parser.add_argument("--variants", default="full,no_depth")
+    parser.add_argument("--threads", type=int, default=2)
+    args = parser.parse_args()
+    torch.set_num_threads(args.threads)
+    prior = load_prior(args.species)
+    variants = [v.strip() for v in args.variants.split(",") if v.strip()]
+    print(
+        "| case | visibility | variant | E_rot default / from truth (deg) "
+        "| chamfer default / from truth (mm) | cost default / from truth "
+        "| terms default | terms from truth |"
+    )
+    print("|---|---|---|---|---|---|---|---|")
+    for case in partial_fruit_cases(args.species, args.count, args.first_case):
+        wire = input_from_request(request_from_input(case.inp))
+        for variant in variants:
+            params = dataclasses.replace(CompletionParams(), **VARIANTS[variant])
+            inp = dataclasses.replace(wire, params=params)
+            cells = []
+            for start in (None, case.T_world_object):
+                result = complete(inp, prior, start_T_world_object=start)
+                mesh = (result.vertices_world, result.faces)
+                shape = metrics.shape_metrics(mesh, case.mesh_world)
+                rotation = metrics.rotation_error_deg(result.T_world_object, case.T_world_object)
+                cost = sum(result.term_costs.values())
+                terms = " ".join(f"{k} {v:.2e}" for k, v in sorted(result.term_costs.items()))
+                cells.append((rotation, shape["chamfer_mm"], cost, terms))
+            (r0, c0, k0, t0), (r1, c1, k1, t1) = cells
+            print(
+                f"| {case.name} | {case.visibility:.2f} | {variant} | {r0:.1f} / {r1:.1f} "
+                f"| {c0:.2f} / {c1:.2f} | {k0:.3e} / {k1:.3e} | {t0} | {t1} |",
+                flush=True,
+            )
+
+
+if __name__ == "__main__":
+    main()
