@@ -5,7 +5,9 @@ Numbers from the design brief (Sec. 3), which takes them from the paper's refere
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
+from types import MappingProxyType
 
 from fruitmap.errors import NotFoundError
 
@@ -23,24 +25,52 @@ class SpeciesInfo:
     mesh_resolution_m: float
     # Plausible fruit height (along object +z), for generators and sanity checks.
     height_range_m: tuple[float, float]
-    # Huber threshold of the completer's surface term (the reference's 1 cm for every species
-    # let stray leaf points pull strawberries; docs/completer.md, "Surface Huber threshold").
-    surface_huber_m: float
-    # Whether the completer drops submap points that its views contradict (view_consistency.py):
-    # it helped strawberries (leaf points next to a small fruit) and cost peppers 10 % time for
-    # no accuracy (docs/completer.md, "View consistency").
-    view_consistency: bool
-    # Weight w_r of the completer's latent regulariser w_r ||z||^2 for the shipped prior (the
-    # paper: 0.0005). It depends on the prior's code scale; measured per prior on the benchmark
-    # cases (docs/completer.md, "Latent weight").
-    latent_weight: float
+    # The completer's per-species defaults: every CompletionParams field named here that a
+    # request leaves unset (None) takes this value. Why each differs (docs/completer.md):
+    # - surface_huber_m: the reference's 1 cm for every species let stray leaf points pull
+    #   strawberries ("Surface Huber threshold");
+    # - view_consistency: dropping points the views contradict helped strawberries and cost
+    #   peppers 10 % time for no accuracy ("View consistency");
+    # - latent_weight: depends on the shipped prior's code scale ("Latent weight");
+    # - relative_decrease_tolerance, hypothesis_iterations: a looser LM stop and shorter
+    #   hypothesis fits bring the pepper under its time target at equal accuracy; on
+    #   strawberries they were mixed ("CPU sampling defaults").
+    completer_defaults: Mapping[str, float | int | bool]
 
 
 SPECIES: dict[str, SpeciesInfo] = {
     "sweet_pepper": SpeciesInfo(
-        "sweet_pepper", 0.08, 0.1, 0.002, (0.060, 0.120), 0.005, False, 3e-5
+        "sweet_pepper",
+        0.08,
+        0.1,
+        0.002,
+        (0.060, 0.120),
+        MappingProxyType(
+            {
+                "surface_huber_m": 0.005,
+                "view_consistency": False,
+                "latent_weight": 3e-5,
+                "relative_decrease_tolerance": 1e-2,
+                "hypothesis_iterations": 2,
+            }
+        ),
     ),
-    "strawberry": SpeciesInfo("strawberry", 0.04, 0.05, 0.001, (0.020, 0.050), 0.003, True, 2e-4),
+    "strawberry": SpeciesInfo(
+        "strawberry",
+        0.04,
+        0.05,
+        0.001,
+        (0.020, 0.050),
+        MappingProxyType(
+            {
+                "surface_huber_m": 0.003,
+                "view_consistency": True,
+                "latent_weight": 2e-4,
+                "relative_decrease_tolerance": 3e-3,
+                "hypothesis_iterations": 3,
+            }
+        ),
+    ),
 }
 
 # Disjoint seed ranges, so that no shape used to train a prior is ever used to evaluate it.

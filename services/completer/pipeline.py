@@ -143,6 +143,13 @@ def complete(
         )
 
 
+def _resolved_params(species: str, params: CompletionParams) -> CompletionParams:
+    """`params` with every field the request left unset (None) set to the species' default."""
+    defaults = species_info(species).completer_defaults
+    unset = {name: value for name, value in defaults.items() if getattr(params, name) is None}
+    return dataclasses.replace(params, **unset)
+
+
 def _complete(
     inp: CompletionInput,
     prior,
@@ -153,13 +160,7 @@ def _complete(
 ) -> CompletionResult:
     t_start = time.perf_counter()
     info = species_info(inp.species)
-    params = inp.params
-    if params.surface_huber_m is None:
-        params = dataclasses.replace(params, surface_huber_m=info.surface_huber_m)
-    if params.view_consistency is None:
-        params = dataclasses.replace(params, view_consistency=info.view_consistency)
-    if params.latent_weight is None:
-        params = dataclasses.replace(params, latent_weight=info.latent_weight)
+    params = _resolved_params(inp.species, inp.params)
     decoder = _decoder_on(prior, device)
     rng = np.random.default_rng(params.seed)
     uses_views = bool(inp.views) and (params.use_depth_term or params.use_mask_term)

@@ -65,7 +65,7 @@ class CompletionParams:
     # Rotation hypotheses (upright + tilted ones), each fitted for a few points-only iterations;
     # the best one starts the full optimisation. 1 = upright only.
     rotation_hypotheses: int = 3
-    hypothesis_iterations: int = 3
+    hypothesis_iterations: int | None = None  # None = the species' (fruitmap.species)
     hypothesis_tilt_deg: float = 30.0
     # Pixels around the mask's bounding box where background pixels are drawn (reference: 20).
     background_padding_px: int = 20
@@ -74,9 +74,10 @@ class CompletionParams:
     # the cluster clean-up (view_consistency.py); None = the species' default (fruitmap.species).
     view_consistency: bool | None = None
     # LM stops when an accepted step lowers the cost by less than this fraction, or when two
-    # linearisations in a row gain less than it over the best cost so far (3e-3 took 30 % fewer
-    # iterations than 1e-3 at equal accuracy on the benchmark cases).
-    relative_decrease_tolerance: float = 3e-3
+    # linearisations in a row gain less than it over the best cost so far. None = the species'
+    # (1e-2 sweet pepper, 3e-3 strawberry; 3e-3 took 30 % fewer iterations than 1e-3 at equal
+    # accuracy, 1e-2 another 6-9 % of the pepper's time).
+    relative_decrease_tolerance: float | None = None
 
 
 # Named sets of overrides. "paper": the paper's Sec. IV sampling and latent weight (the
