@@ -19,7 +19,7 @@ import time
 import numpy as np
 
 SETTINGS = {
-    "default (100+100 px, N=20, 3 hypotheses, tol 3e-3)": {},
+    "default (100+100 px, N=20, 3 hypotheses, the species' LM settings)": {},
     "300+300 px, N=30 (the paper's sampling)": {
         "foreground_pixels": 300,
         "background_pixels": 300,
