@@ -100,7 +100,9 @@ class ShapePrior:
         import torch
 
         from fruitmap.priors.decoder import build_decoder
+        from fruitmap.torch_device import checked_device
 
+        checked_device(device)
         path = Path(path)
         if not path.is_file():
             raise NotFoundError(f"prior file {path} does not exist", reason="UNKNOWN_PRIOR")

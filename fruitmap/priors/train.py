@@ -105,7 +105,9 @@ def train_prior(
     from tqdm import tqdm
 
     from fruitmap.priors.decoder import SdfDecoder
+    from fruitmap.torch_device import checked_device
 
+    checked_device(device)
     config = config or TrainingConfig()
     if radius_bound_m is None or clamp_distance_m is None:
         info = species_info(species)

@@ -44,6 +44,9 @@ HYPOTHESIS_POINTS = 500
 def _decoder_on(prior, device: str):
     import torch
 
+    from fruitmap.torch_device import checked_device
+
+    checked_device(device)
     decoder = prior.decoder
     if next(decoder.parameters()).device != torch.device(device):
         decoder.to(device)
