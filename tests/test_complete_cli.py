@@ -16,6 +16,7 @@ from completer_fixtures import (
 )
 
 from fruitmap.cli.main import main
+from fruitmap.species import species_info
 
 CONTRACT_KEYS = {
     "species",
@@ -78,6 +79,9 @@ def test_complete_points_only(files, tmp_path):
     result = _check_outputs(tmp_path)
     assert result["views"] == 0
     assert result["parameters"]["foreground_pixels"] == 100  # the default preset
+    # Unset fields are recorded with the species' defaults they took, not as null.
+    defaults = species_info(result["species"]).completer_defaults
+    assert result["parameters"]["latent_weight"] == defaults["latent_weight"]
 
 
 def test_complete_paper_preset_is_recorded(files, tmp_path):

@@ -6,7 +6,7 @@ import dataclasses
 
 import pytest
 
-from fruitmap.completer.pipeline import _resolved_params
+from fruitmap.completer.pipeline import resolved_params
 from fruitmap.completer.types import CompletionParams
 from fruitmap.species import SPECIES, species_info
 
@@ -22,9 +22,9 @@ def test_every_species_default_names_a_parameter_that_defaults_to_unset() -> Non
 @pytest.mark.parametrize("species", sorted(SPECIES))
 def test_unset_fields_take_the_species_value_and_set_fields_win(species: str) -> None:
     info = species_info(species)
-    resolved = _resolved_params(species, CompletionParams())
+    resolved = resolved_params(species, CompletionParams())
     for name, value in info.completer_defaults.items():
         assert getattr(resolved, name) == value
-    explicit = _resolved_params(species, CompletionParams(latent_weight=0.0005))
+    explicit = resolved_params(species, CompletionParams(latent_weight=0.0005))
     assert explicit.latent_weight == 0.0005
     assert explicit.surface_huber_m == info.completer_defaults["surface_huber_m"]

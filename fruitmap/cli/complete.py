@@ -3,7 +3,7 @@
 Writes DIR/mesh.ply (world frame, metres) and DIR/result.json (design brief Sec. 2): species,
 T_world_object (4x4 row-major Sim(3), rotation block = scale x R), scale, latent, iterations,
 converged, time_s, plus status, status_message, term_costs, cost_history, timings, the number of
-points and views, `server` / `device`, and the `parameters` used (`--preset`, overrides).
+points and views, `server` / `device`, and the `parameters` used (`--preset`, overrides, the species' defaults for the rest).
 """
 
 from __future__ import annotations
@@ -150,6 +150,8 @@ def _remote_completer(args):
 
 def result_json(result, *, time_s: float, server: str | None, device: str, inp) -> dict:
     """The result.json document of one completion."""
+    from fruitmap.completer.pipeline import resolved_params
+
     return {
         "species": result.species,
         "T_world_object": np.asarray(result.T_world_object, dtype=float).tolist(),
@@ -167,8 +169,9 @@ def result_json(result, *, time_s: float, server: str | None, device: str, inp) 
         "views": len(inp.views),
         "server": server,
         "device": None if server else device,
-        # What the completion was asked to use (a remote worker applies the same values).
-        "parameters": dataclasses.asdict(inp.params),
+        # What the completion used, with the species' defaults filled in for unset fields (a
+        # remote worker of the same version applies the same values).
+        "parameters": dataclasses.asdict(resolved_params(inp.species, inp.params)),
     }
 
 

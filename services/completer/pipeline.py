@@ -146,7 +146,7 @@ def complete(
         )
 
 
-def _resolved_params(species: str, params: CompletionParams) -> CompletionParams:
+def resolved_params(species: str, params: CompletionParams) -> CompletionParams:
     """`params` with every field the request left unset (None) set to the species' default."""
     defaults = species_info(species).completer_defaults
     unset = {name: value for name, value in defaults.items() if getattr(params, name) is None}
@@ -163,7 +163,7 @@ def _complete(
 ) -> CompletionResult:
     t_start = time.perf_counter()
     info = species_info(inp.species)
-    params = _resolved_params(inp.species, inp.params)
+    params = resolved_params(inp.species, inp.params)
     decoder = _decoder_on(prior, device)
     rng = np.random.default_rng(params.seed)
     uses_views = bool(inp.views) and (params.use_depth_term or params.use_mask_term)
