@@ -92,14 +92,20 @@ def from_parts(scale: float, R: np.ndarray, t: np.ndarray) -> np.ndarray:
     return T
 
 
-def split(T: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
-    """(scale, R, t) of a Sim(3) matrix; R is re-projected onto SO(3)."""
+def _checked(T: np.ndarray) -> tuple[np.ndarray, float]:
+    """(T as float64, det of its rotation block); ValueError unless a 4x4 with det > 0."""
     T = np.asarray(T, dtype=np.float64)
     if T.shape != (4, 4):
         raise ValueError(f"T must be 4x4, got {T.shape}")
     determinant = float(np.linalg.det(T[:3, :3]))
     if not determinant > 0.0:
         raise ValueError("the rotation block of a Sim(3) matrix must have a positive determinant")
+    return T, determinant
+
+
+def split(T: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
+    """(scale, R, t) of a Sim(3) matrix; R is re-projected onto SO(3)."""
+    T, determinant = _checked(T)
     scale = determinant ** (1.0 / 3.0)
     return scale, so3.project(T[:3, :3] / scale), T[:3, 3].copy()
 
@@ -110,14 +116,8 @@ def inverse(T: np.ndarray) -> np.ndarray:
     No re-projection onto SO(3) (an SVD): the solver inverts poses hundreds of times per fit,
     and A^T / s^2 is exact for any scaled rotation.
     """
-    T = np.asarray(T, dtype=np.float64)
-    if T.shape != (4, 4):
-        raise ValueError(f"T must be 4x4, got {T.shape}")
-    A = T[:3, :3]
-    determinant = float(np.linalg.det(A))
-    if not determinant > 0.0:
-        raise ValueError("the rotation block of a Sim(3) matrix must have a positive determinant")
-    A_inverse = A.T / determinant ** (2.0 / 3.0)
+    T, determinant = _checked(T)
+    A_inverse = T[:3, :3].T / determinant ** (2.0 / 3.0)
     out = np.eye(4)
     out[:3, :3] = A_inverse
     out[:3, 3] = -(A_inverse @ T[:3, 3])
