@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from fruitmap.geometry.camera import back_project, pixel_directions, project, voxel_downsample
+from fruitmap.geometry.camera import back_project, pixel_directions, project
 
 K = np.array([[600.0, 0, 320.0], [0, 610.0, 240.0], [0, 0, 1]])
 
@@ -23,13 +23,6 @@ def test_back_projected_pixels_project_back_to_their_centres():
     v, u = np.nonzero(depth)
     np.testing.assert_allclose(uv, np.stack([u, v], axis=1), atol=1e-9)
     np.testing.assert_allclose(z, 0.7, atol=1e-6)
-
-
-def test_voxel_downsample_keeps_one_mean_per_voxel():
-    points = np.array([[0.0001, 0, 0], [0.0019, 0, 0], [0.0101, 0, 0]])
-    out = voxel_downsample(points, 0.003)
-    assert len(out) == 2
-    np.testing.assert_allclose(sorted(out[:, 0]), [0.001, 0.0101])
 
 
 def test_look_at_points_the_optical_axis_at_the_target():

@@ -16,11 +16,11 @@ import numpy as np
 
 from fruitmap.completer.types import ViewObservation
 from fruitmap.errors import NotFoundError
-from fruitmap.geometry.camera import back_project, voxel_downsample
+from fruitmap.geometry.camera import back_project
+from fruitmap.geometry.voxel_average import voxel_downsample
+from fruitmap.map_resolution import FRUIT_VOXEL_M
 from fruitmap.sequence import Sequence
 from fruitmap.view_crops import DEFAULT_MAX_VIEWS, views_from_sequence
-
-FRUIT_VOXEL_M = 0.003
 
 
 @dataclass

@@ -28,13 +28,14 @@ import numpy as np
 import trimesh
 
 from fruitmap.completer.types import CompletionInput
-from fruitmap.geometry.camera import back_project, look_at, pixel_directions, voxel_downsample
+from fruitmap.geometry.camera import back_project, look_at, pixel_directions
+from fruitmap.geometry.voxel_average import voxel_downsample
+from fruitmap.map_resolution import FRUIT_VOXEL_M
 from fruitmap.species import SCENE_SEEDS
 from fruitmap.synth.sensor import D435, apply_depth_noise
 
 IMAGE_WIDTH, IMAGE_HEIGHT, FOCAL_PX = 640, 480, 610.0
 VIEWS = 5
-VOXEL_M = 0.003
 # Offset into SCENE_SEEDS, so these fruits differ from the synthetic rows' fruits.
 SEED_OFFSET = 50_000
 CAMERA_DISTANCE_M = {"sweet_pepper": (0.40, 0.70), "strawberry": (0.25, 0.45)}
@@ -226,7 +227,7 @@ def make_case(species: str, index: int, count: int, first: int = 0) -> PartialFr
         noisy = apply_depth_noise(depth, rng, cos_incidence, SENSOR)
         views.append(crop_view(K, T_world_camera, noisy, mask))
     observed = [back_project(v.K, v.T_world_camera, v.depth_m, v.mask) for v in views]
-    points = voxel_downsample(np.vstack(observed), VOXEL_M)
+    points = voxel_downsample(np.vstack(observed), FRUIT_VOXEL_M)
     return PartialFruitCase(
         name=f"{species}-{first + index:02d}",
         species=species,

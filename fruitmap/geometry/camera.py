@@ -53,14 +53,3 @@ def look_at(eye: np.ndarray, target: np.ndarray) -> np.ndarray:
     T[:3, :3] = np.column_stack([x, np.cross(z, x), z])
     T[:3, 3] = eye
     return T
-
-
-def voxel_downsample(points: np.ndarray, voxel_m: float) -> np.ndarray:
-    """The mean point of each occupied voxel of size `voxel_m` (what a TSDF of that size keeps)."""
-    if len(points) == 0:
-        return np.zeros((0, 3))
-    keys = np.floor(points / voxel_m).astype(np.int64)
-    _, inverse, counts = np.unique(keys, axis=0, return_inverse=True, return_counts=True)
-    sums = np.zeros((len(counts), 3))
-    np.add.at(sums, inverse.reshape(-1), points)
-    return sums / counts[:, None]
