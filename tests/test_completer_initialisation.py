@@ -1,11 +1,18 @@
-"""Initialisation: DBSCAN clean-up, centre pushed away from the cameras, tilt hypotheses."""
+"""Initialisation: 3 mm density, DBSCAN clean-up, centre away from the cameras, tilt hypotheses."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
+from scipy.spatial import cKDTree
 
-from fruitmap.completer.initialisation import initial_guess, largest_cluster, tilt_hypotheses
+from fruitmap.completer.initialisation import (
+    MAX_CLEANUP_POINTS,
+    at_submap_density,
+    initial_guess,
+    largest_cluster,
+    tilt_hypotheses,
+)
 from fruitmap.errors import FittingError
 from fruitmap.priors.prior import load_prior
 
@@ -25,6 +32,32 @@ def test_largest_cluster_drops_outliers_and_a_smaller_blob() -> None:
     noise = rng.uniform(-1, 1, size=(20, 3)) + np.array([0.0, 0.0, 3.0])
     keep = largest_cluster(np.vstack([fruit, leaf, noise]))
     assert set(keep) == set(range(3000))
+
+
+def test_dense_raw_points_come_to_the_submap_density() -> None:
+    rng = np.random.default_rng(2)
+    raw = _hemisphere(rng, [0, 0, 1], 0.04, 200_000)  # ~0.2 mm apart
+    points = at_submap_density(raw, rng)
+    # A 4 cm hemisphere (~100 cm^2) at 3 mm: a few thousand voxel means, all on the surface.
+    assert 800 < len(points) < 3000
+    np.testing.assert_allclose(np.linalg.norm(points - [0, 0, 1], axis=1), 0.04, atol=0.002)
+    spacing = cKDTree(points).query(points, k=2)[0][:, 1]
+    assert np.median(spacing) > 0.0015
+    # Submap-density points (one mean per 3 mm voxel) come back unchanged.
+    np.testing.assert_array_equal(at_submap_density(points, rng), points)
+
+
+def test_points_over_a_large_volume_are_capped_and_keep_the_fruit() -> None:
+    rng = np.random.default_rng(3)
+    fruit = _hemisphere(rng, [0, 0, 1], 0.04, 3000)
+    clutter = rng.uniform(-0.5, 0.5, size=(60_000, 3)) + np.array([0, 0, 1])  # sparse: > 1 cm apart
+    points = at_submap_density(np.vstack([fruit, clutter]), rng)
+    assert len(points) == MAX_CLEANUP_POINTS
+    kept = points[largest_cluster(points)]
+    on_fruit = np.abs(np.linalg.norm(kept - [0, 0, 1], axis=1) - 0.04) < 0.003
+    # The cluster is the fruit's (a third of its voxels survive the cap), plus the odd clutter
+    # point within 1 cm of it.
+    assert on_fruit.sum() > 300 and on_fruit.mean() > 0.9
 
 
 def test_no_cluster_is_a_fitting_error() -> None:

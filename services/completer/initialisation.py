@@ -1,10 +1,12 @@
 """Initial pose and latent from the submap's points, for fruits that hang tilted.
 
-Following the reference implementation (design brief Sec. 3): keep the largest DBSCAN cluster
-(eps 1 cm) of the points; put the centre at the box centre pushed away from the cameras by half
-the depth extent the cameras could not see; take the scale from the box size against the prior's
-mean shape; start from the prior's mean latent. The rotation is the hanging pose (object +z =
-world up) or, where cheap, the best of a few tilted hypotheses after a short points-only fit.
+The points are first averaged per 3 mm voxel, the density of a fruit submap (a client may send
+raw back-projected depth). Then, following the reference implementation (design brief Sec. 3):
+keep the largest DBSCAN cluster (eps 1 cm) of the points; put the centre at the box centre
+pushed away from the cameras by half the depth extent the cameras could not see; take the scale
+from the box size against the prior's mean shape; start from the prior's mean latent. The
+rotation is the hanging pose (object +z = world up) or, where cheap, the best of a few tilted
+hypotheses after a short points-only fit.
 """
 
 from __future__ import annotations
@@ -18,8 +20,33 @@ from scipy.spatial import cKDTree
 
 from fruitmap.errors import FittingError
 from fruitmap.geometry import sim3, so3
+from fruitmap.geometry.voxel_average import voxel_downsample
+from fruitmap.map_resolution import FRUIT_VOXEL_M
 
 WORLD_UP = np.array([0.0, 0.0, 1.0])
+# A whole fruit's 3 mm submap holds a few thousand points (largest benchmark pepper: 6234).
+# More than this after the voxel average means the points span far more than a fruit (leaves,
+# background); a random subset of this size still holds the fruit's cluster.
+MAX_CLEANUP_POINTS = 20_000
+
+
+def at_submap_density(
+    points: np.ndarray,
+    rng: np.random.Generator,
+    voxel_m: float = FRUIT_VOXEL_M,
+    max_points: int = MAX_CLEANUP_POINTS,
+) -> np.ndarray:
+    """The points averaged per 3 mm voxel (the fruit submap's density), at most `max_points`.
+
+    The clean-up below links every pair of points within 1 cm, so its memory grows with density
+    times count: 100k raw points on a 4 cm sphere took 24 s and 5.4 GB, 300k were killed for
+    memory on a 24 GB machine. Points that already are a 3 mm submap's (the mapper's, the
+    benchmark's) come back unchanged.
+    """
+    points = voxel_downsample(points, voxel_m)
+    if len(points) > max_points:
+        points = points[np.sort(rng.choice(len(points), max_points, replace=False))]
+    return points
 
 
 def largest_cluster(points: np.ndarray, eps_m: float = 0.01, min_points: int = 5) -> np.ndarray:

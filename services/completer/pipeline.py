@@ -15,12 +15,13 @@ import numpy as np
 from fruitmap.completer import lm, plausibility
 from fruitmap.completer.decoding import evaluate_sdf_values
 from fruitmap.completer.initialisation import (
+    at_submap_density,
     initial_guess,
     mean_shape_extent,
     pose_at,
     tilt_hypotheses,
 )
-from fruitmap.completer.meshing import mesh_from_sdf
+from fruitmap.completer.meshing import check_resolution, mesh_from_sdf
 from fruitmap.completer.problem import CompletionProblem
 from fruitmap.completer.regulariser import LatentBlock
 from fruitmap.completer.rendering import RenderBlock, sample_rays
@@ -165,6 +166,8 @@ def _complete(
     info = species_info(inp.species)
     params = resolved_params(inp.species, inp.params)
     decoder = _decoder_on(prior, device)
+    resolution = params.mesh_resolution_m or info.mesh_resolution_m
+    check_resolution(prior.radius_bound_m, resolution)  # before the fit, not after it
     rng = np.random.default_rng(params.seed)
     uses_views = bool(inp.views) and (params.use_depth_term or params.use_mask_term)
     if not (params.use_surface_term or params.use_latent_term or uses_views):
@@ -176,7 +179,7 @@ def _complete(
     # 1. Initialisation: cleaned points, box-based pose, mean latent, rotation hypotheses.
     cameras = np.array([np.asarray(v.T_world_camera)[:3, 3] for v in inp.views]).reshape(-1, 3)
     bounds = plausibility.bounds_for(info.height_range_m, mean_shape_extent(prior).height_m)
-    points_world = np.asarray(inp.points_world, dtype=np.float64)
+    points_world = at_submap_density(np.asarray(inp.points_world, dtype=np.float64), rng)
     if params.view_consistency and inp.views:
         contradicted = contradicted_points(points_world, inp.views)
         # Only a clean-up: if the views contradicted nearly everything (e.g. poses that do not
@@ -268,7 +271,6 @@ def _complete(
     T_world_object = sim3.inverse(fit.state.T_object_world)
     scale, _, _ = sim3.split(T_world_object)
     reasons = plausibility.check(T_world_object, bounds)
-    resolution = params.mesh_resolution_m or info.mesh_resolution_m
     mesh = mesh_from_sdf(
         decoder,
         fit.state.latent,
