@@ -152,3 +152,14 @@ def write_sphere_sequence(folder: Path, instance_of_frame: list[int], width: int
     write_tum_poses(folder / "poses.txt", np.arange(len(poses)) / 15.0, np.array(poses))
     labels = {label for label in instance_of_frame if label}
     write_instance_classes(folder / "instances.json", {label: SPECIES for label in labels})
+
+
+def png_header_only(width: int, height: int) -> bytes:
+    """A PNG signature and IHDR chunk (16-bit grey) declaring width x height, without pixels."""
+    import struct
+    import zlib
+
+    from fruitmap.rpc.image_header import PNG_SIGNATURE
+
+    ihdr = b"IHDR" + struct.pack(">IIBBBBB", width, height, 16, 0, 0, 0, 0)
+    return PNG_SIGNATURE + struct.pack(">I", 13) + ihdr + struct.pack(">I", zlib.crc32(ihdr))

@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from completer_fixtures import png_header_only
 
 from fruitmap.errors import InvalidArgumentError
 from fruitmap.rpc import arrays
+from fruitmap.rpc.image_header import encoded_image_size
 from fruitmap.v1 import common_pb2
 
 
@@ -53,8 +55,47 @@ def test_colour_png_round_trip_keeps_rgb_order():
 
 def test_undecodable_image_is_rejected():
     message = common_pb2.Image(encoding=common_pb2.IMAGE_ENCODING_PNG, encoded=b"not a png")
-    with pytest.raises(InvalidArgumentError, match="depth: bytes are not a decodable image"):
+    with pytest.raises(InvalidArgumentError, match="depth: bytes are not a PNG or JPEG") as error:
         arrays.image_from_proto(message, "depth")
+    assert error.value.reason == "BAD_IMAGE"
+    # A valid header with the pixel data cut off passes the size check, then fails to decode.
+    png = arrays.image_to_proto(np.ones((30, 40), np.uint16), "png").encoded
+    message = common_pb2.Image(encoding=common_pb2.IMAGE_ENCODING_PNG, encoded=png[:40])
+    with pytest.raises(InvalidArgumentError, match="not a decodable image"):
+        arrays.image_from_proto(message, "depth")
+
+
+@pytest.mark.parametrize("encoding", ["png", "jpeg"])
+def test_image_size_is_read_from_the_header(encoding):
+    image = np.zeros((37, 53), np.uint8)
+    message = arrays.image_to_proto(image, encoding)
+    assert encoded_image_size(message.encoded) == (37, 53)
+    assert arrays.image_size_from_proto(message, "mask") == (37, 53)
+
+
+def test_an_image_declaring_too_many_pixels_is_refused_before_decoding():
+    # 20000 x 20000 would decode to 800 MB; a real PNG of zeros that size is only 0.78 MB.
+    message = common_pb2.Image(
+        encoding=common_pb2.IMAGE_ENCODING_PNG, encoded=png_header_only(20000, 20000)
+    )
+    with pytest.raises(InvalidArgumentError, match="20000 x 20000 pixels exceeds") as error:
+        arrays.image_from_proto(message, "views[0].depth")
+    assert error.value.reason == "IMAGE_TOO_LARGE"
+    raw = common_pb2.Image(
+        encoding=common_pb2.IMAGE_ENCODING_RAW,
+        raw=common_pb2.NDArray(dtype=common_pb2.DTYPE_UINT16, shape=[5000, 5000], data=b""),
+    )
+    with pytest.raises(InvalidArgumentError) as error:
+        arrays.image_from_proto(raw, "views[0].depth")
+    assert error.value.reason == "IMAGE_TOO_LARGE"
+
+
+def test_a_shape_whose_size_overflows_int64_is_a_shape_error():
+    # 2^62 x 4 elements wrap to 0 bytes in int64 arithmetic, which the empty data would match.
+    message = common_pb2.NDArray(dtype=common_pb2.DTYPE_UINT8, shape=[2**62, 4], data=b"")
+    with pytest.raises(InvalidArgumentError) as error:
+        arrays.ndarray_from_proto(message, "points")
+    assert error.value.reason == "BAD_SHAPE"
 
 
 def rotation_z(angle: float) -> np.ndarray:

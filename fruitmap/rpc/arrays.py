@@ -6,11 +6,18 @@ servicer can pass a client's message straight in and get an actionable error bac
 
 from __future__ import annotations
 
+import math
+
 import cv2
 import numpy as np
 
 from fruitmap.errors import InvalidArgumentError
+from fruitmap.rpc.image_header import encoded_image_size
 from fruitmap.v1 import common_pb2
+
+# Largest image accepted (4096 x 4096): above a 4K camera's full frame, far above the fruit
+# crops a completer gets. A decoded uint16 image this size is 32 MiB.
+MAX_IMAGE_PIXELS = 4096 * 4096
 
 _DTYPES = {
     common_pb2.DTYPE_UINT8: np.dtype("<u1"),
@@ -64,7 +71,7 @@ def ndarray_from_proto(
         raise InvalidArgumentError(
             f"{field}: expected last dimension {last_dim}, got shape {shape}", reason="BAD_SHAPE"
         )
-    expected = int(np.prod(shape, dtype=np.int64)) * dtype.itemsize
+    expected = math.prod(shape) * dtype.itemsize  # Python ints: a huge shape cannot wrap
     if len(message.data) != expected:
         raise InvalidArgumentError(
             f"{field}: shape {shape} of {dtype.name} needs {expected} bytes, "
@@ -95,19 +102,56 @@ def image_to_proto(
     return common_pb2.Image(encoding=code, encoded=buffer.tobytes())
 
 
-def image_from_proto(message: common_pb2.Image, field: str) -> np.ndarray:
-    """Decodes an Image message to H x W (or H x W x 3 RGB) keeping its bit depth."""
+def image_size_from_proto(message: common_pb2.Image, field: str) -> tuple[int, int]:
+    """(height, width) of an Image message without decoding it.
+
+    Raises InvalidArgumentError: BAD_ENCODING, BAD_SHAPE (raw with other than 2 or 3
+    dimensions), BAD_IMAGE (encoded bytes that are not a PNG or JPEG), IMAGE_TOO_LARGE (more
+    than MAX_IMAGE_PIXELS).
+    """
     if message.encoding == common_pb2.IMAGE_ENCODING_RAW:
-        image = ndarray_from_proto(message.raw, f"{field}.raw")
-        if image.ndim not in (2, 3):
+        shape = tuple(int(n) for n in message.raw.shape)
+        if len(shape) not in (2, 3):
             raise InvalidArgumentError(
-                f"{field}: an image has 2 or 3 dimensions, got shape {image.shape}",
+                f"{field}: an image has 2 or 3 dimensions, got shape {shape}",
                 reason="BAD_SHAPE",
             )
-        return image
-    if message.encoding in (common_pb2.IMAGE_ENCODING_PNG, common_pb2.IMAGE_ENCODING_JPEG):
+        if any(n < 0 for n in shape):
+            raise InvalidArgumentError(
+                f"{field}: negative dimension in shape {shape}", reason="BAD_SHAPE"
+            )
+        size = shape[:2]
+    elif message.encoding in (common_pb2.IMAGE_ENCODING_PNG, common_pb2.IMAGE_ENCODING_JPEG):
         if not message.encoded:
             raise InvalidArgumentError(f"{field}: encoded image is empty", reason="BAD_IMAGE")
+        size = encoded_image_size(message.encoded)
+        if size is None or min(size) <= 0:
+            raise InvalidArgumentError(
+                f"{field}: bytes are not a PNG or JPEG image with a valid header",
+                reason="BAD_IMAGE",
+            )
+    else:
+        raise InvalidArgumentError(f"{field}: image encoding is unspecified", reason="BAD_ENCODING")
+    height, width = size
+    if height * width > MAX_IMAGE_PIXELS:
+        raise InvalidArgumentError(
+            f"{field}: {height} x {width} pixels exceeds the {MAX_IMAGE_PIXELS} pixels accepted "
+            "per image; crop the view to the fruit's box",
+            reason="IMAGE_TOO_LARGE",
+        )
+    return height, width
+
+
+def image_from_proto(message: common_pb2.Image, field: str) -> np.ndarray:
+    """Decodes an Image message to H x W (or H x W x 3 RGB) keeping its bit depth.
+
+    The size is checked from the header first (image_size_from_proto), so an image that would
+    decode to more than MAX_IMAGE_PIXELS is refused before any allocation.
+    """
+    image_size_from_proto(message, field)
+    if message.encoding == common_pb2.IMAGE_ENCODING_RAW:
+        return ndarray_from_proto(message.raw, f"{field}.raw")
+    if message.encoding in (common_pb2.IMAGE_ENCODING_PNG, common_pb2.IMAGE_ENCODING_JPEG):
         buffer = np.frombuffer(message.encoded, dtype=np.uint8)
         image = cv2.imdecode(buffer, cv2.IMREAD_UNCHANGED)
         if image is None:
