@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fruitmap.completer.meshing import mesh_from_sdf
-from fruitmap.errors import FittingError
+from fruitmap.completer.meshing import MAX_GRID_NODES, check_resolution, mesh_from_sdf
+from fruitmap.errors import FittingError, InvalidArgumentError
 from fruitmap.priors.meshing import mesh_from_latent
 from fruitmap.priors.prior import load_prior
 from fruitmap.species import species_info
@@ -32,6 +32,16 @@ def test_same_mesh_as_the_dense_grid(species: str, fine: bool) -> None:
             np.sort(sparse.vertices, axis=0), np.sort(dense.vertices, axis=0), atol=1e-9
         )
         assert sparse.is_watertight and sparse.volume > 0
+
+
+def test_a_grid_beyond_the_node_limit_is_refused_with_the_finest_allowed_step() -> None:
+    check_resolution(0.08, 0.0005)  # the pepper's +-8 cm at the API's finest step: allowed
+    with pytest.raises(InvalidArgumentError) as error:
+        check_resolution(0.12, 0.0005)
+    assert error.value.reason == "BAD_RESOLUTION"
+    suggested = float(error.value.message.split("use ")[1].split(" m")[0])
+    check_resolution(0.12, suggested)  # the step the message suggests is accepted
+    assert (2 * 0.12 / suggested) ** 3 <= MAX_GRID_NODES
 
 
 def test_empty_shape_is_a_fitting_error() -> None:

@@ -14,7 +14,13 @@ import time
 import grpc
 import numpy as np
 import pytest
-from completer_fixtures import SPECIES, SlowDecoder, sphere_input, train_tiny_prior
+from completer_fixtures import (
+    SPECIES,
+    SlowDecoder,
+    png_header_only,
+    sphere_input,
+    train_tiny_prior,
+)
 from grpc_health.v1 import health_pb2, health_pb2_grpc
 
 from fruitmap.clients.completer_client import CompleterClient
@@ -208,6 +214,34 @@ def _too_many_views(r):
         r.views.add().CopyFrom(r.views[0])
 
 
+def _png_bomb_depth(r):
+    # 20000 x 20000 declared: it would decode to 800 MB (a real one of zeros is only 0.78 MB).
+    r.views[0].depth.CopyFrom(
+        common_pb2.Image(
+            encoding=common_pb2.IMAGE_ENCODING_PNG, encoded=png_header_only(20000, 20000)
+        )
+    )
+
+
+def _too_many_pixels_in_all(r):
+    # Each depth image within the per-image limit, the five views together above the request's.
+    big = common_pb2.Image(
+        encoding=common_pb2.IMAGE_ENCODING_PNG, encoded=png_header_only(4000, 4000)
+    )
+    for _ in range(3):
+        r.views.add().CopyFrom(r.views[0])
+    for view in r.views:
+        view.depth.CopyFrom(big)
+
+
+def _too_many_ray_samples(r):
+    r.parameters.foreground_pixels = 100_000
+
+
+def _mesh_too_fine(r):
+    r.parameters.mesh_resolution_m = 0.0003
+
+
 BAD_INPUTS = [
     (_no_points, "TOO_FEW_POINTS", "points"),
     (_few_points, "TOO_FEW_POINTS", "points"),
@@ -237,6 +271,10 @@ BAD_INPUTS = [
     (_tolerance_above_half, "BAD_PARAMETER", "parameters.relative_decrease_tolerance"),
     (_nothing_to_fit, "NOTHING_TO_FIT", "parameters"),
     (_too_many_views, "TOO_MANY_VIEWS", "views"),
+    (_png_bomb_depth, "IMAGE_TOO_LARGE", "views[0].depth"),
+    (_too_many_pixels_in_all, "IMAGE_TOO_LARGE", "views"),
+    (_too_many_ray_samples, "BAD_PARAMETER", "parameters"),
+    (_mesh_too_fine, "BAD_PARAMETER", "parameters.mesh_resolution_m"),
 ]
 
 
@@ -271,6 +309,23 @@ def test_unknown_species_is_not_found(served):
 
 
 # ---------------------------------------------------------------- happy path
+
+
+def test_dense_raw_points_are_averaged_to_the_submap_density(served, prior):
+    """200k raw points (e.g. back-projected depth) complete like a submap's few hundred: before
+    the 3 mm voxel average, 100k such points took the clean-up 24 s and 5.4 GB."""
+    from fruitmap.completer.pipeline import complete
+
+    _, _, stub, _ = served
+    dense = request_from_input(sphere_input(n_points=200_000), request_id="dense")
+    assert len(dense.points.data) == 200_000 * 3 * 4
+    remote = result_from_response(stub.Complete(dense, timeout=60))
+    submap = complete(input_from_request(_request()), prior)
+    np.testing.assert_allclose(
+        remote.T_world_object[:3, 3], submap.T_world_object[:3, 3], atol=3e-3
+    )
+    assert remote.scale == pytest.approx(submap.scale, rel=0.1)
+    _assert_serving(served)
 
 
 def test_grpc_completion_equals_in_process(served, prior):

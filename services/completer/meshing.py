@@ -14,6 +14,8 @@ coarse level).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import trimesh
 
@@ -47,6 +49,38 @@ def _nodes_of_cells(cells: np.ndarray) -> np.ndarray:
     return nodes
 
 
+# At most this many grid nodes (~322^3: sweet pepper's +-8 cm at 0.5 mm). Meshing the pepper
+# at 0.5 mm took 5.6 s and 1.5 GB; the dense lattice and its masks grow with the node count.
+MAX_GRID_NODES = 2**25
+
+
+def _grid(radius_m: float, resolution_m: float, coarse_factor: int) -> tuple[int, int]:
+    """(coarse step f in nodes, nodes per axis) of the grid over +-radius_m."""
+    if not resolution_m > 0:
+        raise InvalidArgumentError(
+            f"mesh resolution must be > 0, got {resolution_m}", reason="BAD_RESOLUTION"
+        )
+    # The coarse step stays below R / 8 (a fruit spans several coarse cells), so that a whole
+    # small fruit cannot fall between coarse nodes; a power of two, so that it halves to 1.
+    limit = max(1, min(int(coarse_factor), int(radius_m / 8.0 / resolution_m)))
+    f = 1 << (limit.bit_length() - 1)
+    coarse_count = int(np.ceil(2 * radius_m / (resolution_m * f))) + 1
+    count = (coarse_count - 1) * f + 1
+    if count**3 > MAX_GRID_NODES:
+        finest = math.ceil(1e5 * 2 * radius_m / (MAX_GRID_NODES ** (1 / 3) - 1 - f)) / 1e5
+        raise InvalidArgumentError(
+            f"mesh resolution {resolution_m} m over +-{radius_m} m needs {count}^3 grid nodes, "
+            f"more than {MAX_GRID_NODES}; use {finest} m or coarser",
+            reason="BAD_RESOLUTION",
+        )
+    return f, count
+
+
+def check_resolution(radius_m: float, resolution_m: float, coarse_factor: int = 4) -> None:
+    """InvalidArgumentError BAD_RESOLUTION where mesh_from_sdf would refuse this grid."""
+    _grid(radius_m, resolution_m, coarse_factor)
+
+
 def mesh_from_sdf(
     decoder,
     latent: np.ndarray,
@@ -60,20 +94,7 @@ def mesh_from_sdf(
     """Zero level set of the decoder's SDF for `latent` on a grid over +-radius_m (object frame)."""
     from scipy.ndimage import binary_dilation
 
-    if not resolution_m > 0:
-        raise InvalidArgumentError(
-            f"mesh resolution must be > 0, got {resolution_m}", reason="BAD_RESOLUTION"
-        )
-    # The coarse step stays below R / 8 (a fruit spans several coarse cells), so that a whole
-    # small fruit cannot fall between coarse nodes; a power of two, so that it halves to 1.
-    limit = max(1, min(int(coarse_factor), int(radius_m / 8.0 / resolution_m)))
-    f = 1 << (limit.bit_length() - 1)
-    coarse_count = int(np.ceil(2 * radius_m / (resolution_m * f))) + 1
-    count = (coarse_count - 1) * f + 1
-    if count > 1024:
-        raise InvalidArgumentError(
-            f"mesh resolution {resolution_m} m needs {count}^3 grid nodes", reason="BAD_RESOLUTION"
-        )
+    f, count = _grid(radius_m, resolution_m, coarse_factor)
     axis = -radius_m + resolution_m * np.arange(count)
     sdf = BoundSdf(decoder, latent)
     values = np.full((count,) * 3, np.nan)

@@ -33,6 +33,13 @@ from fruitmap.v1 import completer_pb2
 MIN_POINTS = 50
 # More views than this only cost time (the paper uses the frames of one pass, a handful).
 MAX_VIEWS = 32
+# Pixels of all depth and mask images of a request together (32 views of 1024 x 1024 crops;
+# five 640 x 480 frames are 3 M). Checked from the image headers before anything is decoded:
+# decoded and converted, each pixel costs a completion about 25 bytes.
+MAX_REQUEST_PIXELS = 64 * 1024 * 1024
+# Ray samples per LM iteration at most: views x (G_f + G_b) x (N + 1). The paper's sampling on
+# five views is 93k; 760k samples took one pepper 3.2 s and 100 MB more on a 2-core CPU.
+MAX_RAY_SAMPLES = 1_000_000
 # Depth PNGs carry millimetres: the sequence folder's and RealSense's convention.
 DEPTH_SCALE_MM = 1000.0
 
@@ -51,7 +58,7 @@ _FLOAT_RANGES = {
     "latent_weight": (0.0, 1e6, True),
     "occlusion_threshold_m": (0.0, 1.0, False),
     "surface_noise_m": (0.0, 0.05, False),
-    "mesh_resolution_m": (0.0002, 0.02, True),
+    "mesh_resolution_m": (0.0005, 0.02, True),  # finer: see meshing.MAX_GRID_NODES
     "damping": (0.0, 1e6, True),
     "relative_decrease_tolerance": (0.0, 0.5, True),
 }
@@ -222,9 +229,35 @@ def input_from_request(request) -> CompletionInput:
             "TOO_MANY_VIEWS",
             "views",
         )
+    pixels = sum(
+        np.prod(arrays.image_size_from_proto(getattr(view, image), f"views[{i}].{image}"))
+        for i, view in enumerate(request.views)
+        for image in ("depth", "mask")
+    )
+    if pixels > MAX_REQUEST_PIXELS:
+        raise _invalid(
+            f"views: the depth and mask images hold {pixels} pixels in total, at most "
+            f"{MAX_REQUEST_PIXELS} are accepted; crop the views to the fruit's padded box",
+            "IMAGE_TOO_LARGE",
+            "views",
+        )
     views = [view_from_proto(view, f"views[{i}]") for i, view in enumerate(request.views)]
     params = params_from_proto(request.parameters)
     uses_views = views and (params.use_depth_term or params.use_mask_term)
+    samples = (
+        len(views)
+        * (params.foreground_pixels + params.background_pixels)
+        * (params.ray_samples + 1)
+    )
+    if uses_views and samples > MAX_RAY_SAMPLES:
+        raise _invalid(
+            f"parameters: {len(views)} views x ({params.foreground_pixels} + "
+            f"{params.background_pixels} pixels) x ({params.ray_samples} + 1) samples per ray "
+            f"= {samples} ray samples per iteration, more than {MAX_RAY_SAMPLES}; use fewer "
+            "pixels, samples or views",
+            "BAD_PARAMETER",
+            "parameters",
+        )
     if not params.use_surface_term and not uses_views:
         raise _invalid(
             "parameters: the surface term is off and no view feeds a rendering term, "
