@@ -214,6 +214,26 @@ def _too_many_views(r):
         r.views.add().CopyFrom(r.views[0])
 
 
+def _tiny_depth_scale(r):
+    r.views[0].depth_scale = 1e-300  # > 0, but 0 in float32: every depth would become Inf
+
+
+def _far_points(r):
+    points = arrays.ndarray_from_proto(r.points, "points").astype(np.float64)
+    points[7] = [1e300, 0.0, 0.0]
+    r.points.CopyFrom(arrays.ndarray_to_proto(points))
+
+
+def _far_camera(r):
+    matrix = np.array(r.views[1].t_world_camera.matrix).reshape(4, 4)
+    matrix[0, 3] = 5.4e6  # a UTM northing
+    r.views[1].t_world_camera.CopyFrom(arrays.se3_to_proto(matrix))
+
+
+def _huge_principal_point(r):
+    r.views[0].intrinsics.cx = 1e300
+
+
 def _png_bomb_depth(r):
     # 20000 x 20000 declared: it would decode to 800 MB (a real one of zeros is only 0.78 MB).
     r.views[0].depth.CopyFrom(
@@ -271,6 +291,10 @@ BAD_INPUTS = [
     (_tolerance_above_half, "BAD_PARAMETER", "parameters.relative_decrease_tolerance"),
     (_nothing_to_fit, "NOTHING_TO_FIT", "parameters"),
     (_too_many_views, "TOO_MANY_VIEWS", "views"),
+    (_tiny_depth_scale, "BAD_DEPTH", "views[0].depth_scale"),
+    (_far_points, "OUT_OF_RANGE", "points"),
+    (_far_camera, "OUT_OF_RANGE", "views[1].t_world_camera"),
+    (_huge_principal_point, "BAD_INTRINSICS", "views[0].intrinsics"),
     (_png_bomb_depth, "IMAGE_TOO_LARGE", "views[0].depth"),
     (_too_many_pixels_in_all, "IMAGE_TOO_LARGE", "views"),
     (_too_many_ray_samples, "BAD_PARAMETER", "parameters"),

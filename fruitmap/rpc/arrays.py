@@ -182,11 +182,13 @@ def se3_from_proto(message: common_pb2.SE3, field: str, tolerance: float = 1e-4)
     """A 4x4 rigid transform; rejects a rotation block that is not a rotation."""
     matrix = _matrix_from(message.matrix, field)
     rotation = matrix[:3, :3]
-    error = np.abs(rotation @ rotation.T - np.eye(3)).max()
-    if error > tolerance or np.linalg.det(rotation) < 0:
+    with np.errstate(over="ignore", invalid="ignore"):  # huge entries give Inf or NaN: rejected
+        error = np.abs(rotation @ rotation.T - np.eye(3)).max()
+        det = np.linalg.det(rotation)
+    if not (error <= tolerance and det > 0):  # written so that NaN fails
         raise InvalidArgumentError(
             f"{field}: rotation block is not a rotation (|R R^T - I| = {error:.2g}, "
-            f"det = {np.linalg.det(rotation):.4g})",
+            f"det = {det:.4g})",
             reason="NOT_A_ROTATION",
         )
     return matrix
@@ -196,11 +198,16 @@ def sim3_from_proto(message: common_pb2.Sim3, field: str, tolerance: float = 1e-
     """A 4x4 similarity transform (rotation block = scale x R with scale > 0)."""
     matrix = _matrix_from(message.matrix, field)
     block = matrix[:3, :3]
-    scale = np.cbrt(np.linalg.det(block))
-    if not scale > 0:
-        raise InvalidArgumentError(f"{field}: scale must be positive", reason="BAD_TRANSFORM")
+    with np.errstate(over="ignore", invalid="ignore"):
+        scale = np.cbrt(np.linalg.det(block))
+    if not (scale > 0 and np.isfinite(scale)):
+        raise InvalidArgumentError(
+            f"{field}: scale must be positive and finite", reason="BAD_TRANSFORM"
+        )
     rotation = block / scale
-    if np.abs(rotation @ rotation.T - np.eye(3)).max() > tolerance:
+    with np.errstate(over="ignore", invalid="ignore"):
+        error = np.abs(rotation @ rotation.T - np.eye(3)).max()
+    if not error <= tolerance:  # written so that NaN fails
         raise InvalidArgumentError(
             f"{field}: rotation block is not scale x rotation", reason="NOT_A_ROTATION"
         )
@@ -215,12 +222,26 @@ def sim3_to_proto(matrix: np.ndarray) -> common_pb2.Sim3:
     return common_pb2.Sim3(matrix=np.asarray(matrix, dtype=np.float64).reshape(16).tolist())
 
 
+# Bounds on focal lengths and principal point (pixels): far beyond any real camera or crop,
+# near enough that pixel arithmetic can neither overflow nor divide by ~0.
+FOCAL_RANGE_PX = (1.0, 1e6)
+MAX_PRINCIPAL_POINT_PX = 1e6
+
+
 def intrinsics_from_proto(message: common_pb2.CameraIntrinsics, field: str) -> np.ndarray:
-    """The 3x3 pinhole matrix K; rejects non-positive or non-finite focal lengths."""
+    """The 3x3 pinhole matrix K; rejects focal lengths outside [1, 1e6] px, a principal point
+    beyond +-1e6 px, and NaN or Inf."""
     values = np.array([message.fx, message.fy, message.cx, message.cy], dtype=np.float64)
-    if not np.all(np.isfinite(values)) or message.fx <= 0 or message.fy <= 0:
+    low, high = FOCAL_RANGE_PX
+    if (
+        not np.all(np.isfinite(values))
+        or not (low <= message.fx <= high and low <= message.fy <= high)
+        or max(abs(message.cx), abs(message.cy)) > MAX_PRINCIPAL_POINT_PX
+    ):
         raise InvalidArgumentError(
-            f"{field}: focal lengths must be positive and finite", reason="BAD_INTRINSICS"
+            f"{field}: focal lengths must lie in [{low:g}, {high:g}] px and the principal point "
+            f"within +-{MAX_PRINCIPAL_POINT_PX:g} px, got fx, fy, cx, cy = {values.tolist()}",
+            reason="BAD_INTRINSICS",
         )
     return np.array([[message.fx, 0.0, message.cx], [0.0, message.fy, message.cy], [0.0, 0.0, 1.0]])
 

@@ -42,6 +42,12 @@ MAX_REQUEST_PIXELS = 64 * 1024 * 1024
 MAX_RAY_SAMPLES = 1_000_000
 # Depth PNGs carry millimetres: the sequence folder's and RealSense's convention.
 DEPTH_SCALE_MM = 1000.0
+# Accepted depth_scale of uint16 depth (units per metre): 1 (metres) to 1e6 (micrometres). A
+# scale that float32 cannot hold would turn every depth into 0 or Inf.
+DEPTH_SCALE_RANGE = (1.0, 1e6)
+# World coordinates (points, camera positions) within +-100 km: a greenhouse's local frame. Larger
+# values (e.g. UTM coordinates) leave float32 points centimetre steps and overflow the fit.
+MAX_COORDINATE_M = 1e5
 
 _STATUS_TO_PROTO = {
     CompletionStatus.CONVERGED: completer_pb2.COMPLETION_STATUS_CONVERGED,
@@ -95,6 +101,14 @@ def points_from_proto(message, field: str = "points") -> np.ndarray:
     if not np.all(np.isfinite(points)):
         bad = int(np.count_nonzero(~np.all(np.isfinite(points), axis=1)))
         raise _invalid(f"{field}: {bad} points contain NaN or Inf", "NON_FINITE", field)
+    far = np.abs(points).max(axis=1) > MAX_COORDINATE_M
+    if far.any():
+        raise _invalid(
+            f"{field}: {int(far.sum())} points lie beyond +-{MAX_COORDINATE_M:g} m; send them "
+            "in a local world frame",
+            "OUT_OF_RANGE",
+            field,
+        )
     return points.astype(np.float64)
 
 
@@ -111,9 +125,11 @@ def _depth_from_proto(view, field: str) -> np.ndarray:
     depth = _single_channel(view.depth, f"{field}.depth")
     if depth.dtype == np.uint16:
         scale = view.depth_scale
-        if not (math.isfinite(scale) and scale > 0):
+        low, high = DEPTH_SCALE_RANGE
+        if not (math.isfinite(scale) and low <= scale <= high):
             raise _invalid(
-                f"{field}.depth_scale: must be > 0 for uint16 depth (1000 = mm), got {scale}",
+                f"{field}.depth_scale: must be in [{low:g}, {high:g}] units per metre for uint16 "
+                f"depth (1000 = mm), got {scale}",
                 "BAD_DEPTH",
                 f"{field}.depth_scale",
             )
@@ -153,6 +169,13 @@ def view_from_proto(view, field: str) -> ViewObservation:
         raise _invalid(f"{field}.intrinsics: missing", "BAD_INTRINSICS", f"{field}.intrinsics")
     K = arrays.intrinsics_from_proto(view.intrinsics, f"{field}.intrinsics")
     T_world_camera = arrays.se3_from_proto(view.t_world_camera, f"{field}.t_world_camera")
+    if np.abs(T_world_camera[:3, 3]).max() > MAX_COORDINATE_M:
+        raise _invalid(
+            f"{field}.t_world_camera: the camera lies beyond +-{MAX_COORDINATE_M:g} m; send poses "
+            "in a local world frame",
+            "OUT_OF_RANGE",
+            f"{field}.t_world_camera",
+        )
     depth_m = _depth_from_proto(view, field)
     mask = _mask_from_proto(view, field)
     if mask.shape != depth_m.shape:
