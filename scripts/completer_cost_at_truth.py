@@ -1,7 +1,7 @@
 """Is a bad fit the solver's fault or the objective's? Fit again, starting at the true pose.
 
 Usage: .venv/bin/python scripts/completer_cost_at_truth.py --species strawberry --first-case 1000
-       [--count 20] [--variants full,no_depth] [--threads 2]
+       [--count 20] [--variants full,no_depth] [--threads 2] [--starts K]
 
 For each `fruitmap bench completer` case (wire-format input, as the benchmark completes it) and
 variant, the completer runs twice: from its own initialisation, and from the true pose with the
@@ -10,6 +10,11 @@ If the fit from the truth ends at a LOWER cost than the default fit, the default
 better minimum (initialisation or solver); if it ends HIGHER while being closer to the truth,
 the objective itself prefers the wrong pose (data or prior). Prints one markdown row per case
 and variant: E_rot, chamfer and final cost of both fits, and the per-term costs.
+
+With `--starts K` the joint fit also runs from each of the K rotation hypotheses of the
+initialisation (upright and K - 1 tilted by 30 degrees; the box-based centre and scale, the mean
+latent), and the row adds the lowest-cost of those K fits: would a multi-start that keeps the
+lowest cost find the true pose?
 """
 
 from __future__ import annotations
@@ -36,16 +41,18 @@ def main() -> None:
     parser.add_argument("--count", type=int, default=20)
     parser.add_argument("--variants", default="full,no_depth")
     parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--starts", type=int, default=0, help="also fit from K hypotheses")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     prior = load_prior(args.species)
     variants = [v.strip() for v in args.variants.split(",") if v.strip()]
+    multi = " | lowest-cost of K starts: E_rot (deg), cost" if args.starts else ""
     print(
         "| case | visibility | variant | E_rot default / from truth (deg) "
         "| chamfer default / from truth (mm) | cost default / from truth "
-        "| terms default | terms from truth |"
+        f"| terms default | terms from truth{multi} |"
     )
-    print("|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|" + ("---|" if args.starts else ""))
     for case in partial_fruit_cases(args.species, args.count, args.first_case):
         wire = input_from_request(request_from_input(case.inp))
         for variant in variants:
@@ -61,11 +68,42 @@ def main() -> None:
                 terms = " ".join(f"{k} {v:.2e}" for k, v in sorted(result.term_costs.items()))
                 cells.append((rotation, shape["chamfer_mm"], cost, terms))
             (r0, c0, k0, t0), (r1, c1, k1, t1) = cells
+            extra = ""
+            if args.starts:
+                fits = [
+                    complete(inp, prior, start_T_world_object=start)
+                    for start in hypothesis_starts(inp, prior, args.starts)
+                ]
+                best = min(fits, key=lambda fit: sum(fit.term_costs.values()))
+                rotation = metrics.rotation_error_deg(best.T_world_object, case.T_world_object)
+                extra = f" {rotation:.1f}, {sum(best.term_costs.values()):.3e} |"
             print(
                 f"| {case.name} | {case.visibility:.2f} | {variant} | {r0:.1f} / {r1:.1f} "
-                f"| {c0:.2f} / {c1:.2f} | {k0:.3e} / {k1:.3e} | {t0} | {t1} |",
+                f"| {c0:.2f} / {c1:.2f} | {k0:.3e} / {k1:.3e} | {t0} | {t1} |{extra}",
                 flush=True,
             )
+
+
+def hypothesis_starts(inp, prior, count: int) -> list:
+    """T_world_object of the initialisation's `count` rotation hypotheses (as pipeline.py)."""
+    import numpy as np
+
+    from fruitmap.completer.initialisation import (
+        initial_guess,
+        mean_shape_extent,
+        pose_at,
+        tilt_hypotheses,
+    )
+    from fruitmap.geometry import sim3
+
+    cameras = np.array([view.T_world_camera[:3, 3] for view in inp.views]).reshape(-1, 3)
+    guess = initial_guess(inp.points_world, cameras, prior)
+    mean = mean_shape_extent(prior)
+    scale, _, _ = sim3.split(guess.T_world_object)
+    centre = guess.T_world_object[:3, 3] + scale * mean.centre
+    return [
+        pose_at(centre, scale, R, mean) for R in tilt_hypotheses(guess.view_direction, count, 30.0)
+    ]
 
 
 if __name__ == "__main__":
