@@ -99,7 +99,8 @@ class BoundSdf:
 
             dtype, self._device = _decoder_tensor_kind(decoder)
             self._dtype = dtype
-            self._bound = decoder.bind(torch.as_tensor(self._latent, dtype=dtype))
+            latent = torch.as_tensor(self._latent, dtype=dtype, device=self._device)
+            self._bound = decoder.bind(latent)
             self._torch = torch
 
     def _tensor(self, points: np.ndarray):
