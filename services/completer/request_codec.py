@@ -252,8 +252,25 @@ def input_from_request(request) -> CompletionInput:
             "TOO_MANY_VIEWS",
             "views",
         )
+    params = params_from_proto(request.parameters)
+    views_used = bool(request.views) and (params.use_depth_term or params.use_mask_term)
+    samples = (
+        len(request.views)
+        * (params.foreground_pixels + params.background_pixels)
+        * (params.ray_samples + 1)
+    )
+    if views_used and samples > MAX_RAY_SAMPLES:
+        raise _invalid(
+            f"parameters: {len(request.views)} views x ({params.foreground_pixels} + "
+            f"{params.background_pixels} pixels) x ({params.ray_samples} + 1) samples per ray "
+            f"= {samples} ray samples per iteration, more than {MAX_RAY_SAMPLES}; use fewer "
+            "pixels, samples or views",
+            "BAD_PARAMETER",
+            "parameters",
+        )
+    # Sizes from the image headers first: nothing is decoded for a request that is too large.
     pixels = sum(
-        np.prod(arrays.image_size_from_proto(getattr(view, image), f"views[{i}].{image}"))
+        math.prod(arrays.image_size_from_proto(getattr(view, image), f"views[{i}].{image}"))
         for i, view in enumerate(request.views)
         for image in ("depth", "mask")
     )
@@ -265,23 +282,7 @@ def input_from_request(request) -> CompletionInput:
             "views",
         )
     views = [view_from_proto(view, f"views[{i}]") for i, view in enumerate(request.views)]
-    params = params_from_proto(request.parameters)
-    uses_views = views and (params.use_depth_term or params.use_mask_term)
-    samples = (
-        len(views)
-        * (params.foreground_pixels + params.background_pixels)
-        * (params.ray_samples + 1)
-    )
-    if uses_views and samples > MAX_RAY_SAMPLES:
-        raise _invalid(
-            f"parameters: {len(views)} views x ({params.foreground_pixels} + "
-            f"{params.background_pixels} pixels) x ({params.ray_samples} + 1) samples per ray "
-            f"= {samples} ray samples per iteration, more than {MAX_RAY_SAMPLES}; use fewer "
-            "pixels, samples or views",
-            "BAD_PARAMETER",
-            "parameters",
-        )
-    if not params.use_surface_term and not uses_views:
+    if not params.use_surface_term and not views_used:
         raise _invalid(
             "parameters: the surface term is off and no view feeds a rendering term, "
             "so nothing constrains the fit",
