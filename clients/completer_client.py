@@ -4,8 +4,9 @@ Several workers are one channel with gRPC's client-side `round_robin` policy, so
 calls (and retries) spread over the replicas: a static list `host1:port,host2:port` becomes an
 `ipv4:` target (host names resolved once, here), and a `dns:///name:port` target (a Kubernetes
 headless Service) is re-resolved by gRPC itself. A worker at its concurrency limit answers
-RESOURCE_EXHAUSTED with a RetryInfo delay; the client waits that long (or backs off
-exponentially without one) and retries, a bounded number of times, as it does on UNAVAILABLE.
+RESOURCE_EXHAUSTED with a RetryInfo delay; the client waits that long and retries, a bounded
+number of times, as it does (backing off exponentially) on UNAVAILABLE. A RESOURCE_EXHAUSTED
+without a RetryInfo (a message over the size limit) is final: sending it again cannot help.
 Failures surface as fruitmap.errors with the server's ErrorInfo reason.
 """
 
@@ -25,7 +26,6 @@ from fruitmap.v1 import completer_pb2, completer_pb2_grpc
 
 _SERVICE_CONFIG = json.dumps({"loadBalancingConfig": [{"round_robin": {}}]})
 _SCHEMES = ("dns:", "ipv4:", "ipv6:", "unix:")
-_RETRIED_CODES = (grpc.StatusCode.RESOURCE_EXHAUSTED, grpc.StatusCode.UNAVAILABLE)
 # First match per status code: the most general error class of that code is good enough.
 _ERROR_BY_STATUS = {}
 for _error_type, _code in STATUS_BY_ERROR:
@@ -82,7 +82,7 @@ class CompleterClient:
         targets: `HOST:PORT`, a comma-separated list or a list of them, or a `dns:` target.
         max_message_mib: send/receive limit (the server's default is 64 MiB too).
         timeout_s: deadline of each attempt.
-        max_attempts: attempts per call on RESOURCE_EXHAUSTED / UNAVAILABLE (>= 1).
+        max_attempts: attempts per call on a busy worker or UNAVAILABLE (>= 1).
     """
 
     def __init__(
@@ -122,9 +122,13 @@ class CompleterClient:
             try:
                 return method(request, timeout=self.timeout_s, wait_for_ready=attempt > 1)
             except grpc.RpcError as rpc_error:
-                if rpc_error.code() not in _RETRIED_CODES or attempt == self.max_attempts:
-                    raise domain_error(rpc_error) from None
                 hinted_s = retry_delay_s_from(rpc_error)
+                busy = (
+                    rpc_error.code() == grpc.StatusCode.RESOURCE_EXHAUSTED and hinted_s is not None
+                )
+                unavailable = rpc_error.code() == grpc.StatusCode.UNAVAILABLE
+                if not (busy or unavailable) or attempt == self.max_attempts:
+                    raise domain_error(rpc_error) from None
                 time.sleep(min(hinted_s if hinted_s is not None else delay_s, 30.0))
                 delay_s = min(2.0 * delay_s, 5.0)
         raise AssertionError("unreachable")

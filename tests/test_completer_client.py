@@ -1,4 +1,5 @@
-"""CompleterClient: targets for one or several workers, and round_robin over real servers."""
+"""CompleterClient: targets for one or several workers, round_robin over real servers, and which
+failures it retries."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ from fruitmap.clients.completer_client import CompleterClient, channel_target
 from fruitmap.completer.prior_store import PriorStore
 from fruitmap.completer.server import build_completer_server
 from fruitmap.config import CompleterSettings
-from fruitmap.errors import InvalidArgumentError
+from fruitmap.errors import InvalidArgumentError, ResourceExhaustedError
 
 
 def test_channel_targets():
@@ -52,3 +53,21 @@ def test_round_robin_spreads_calls_over_workers():
     finally:
         for server in servers:
             server.stop(0)
+
+
+def test_a_message_over_the_size_limit_is_not_retried():
+    """gRPC's own RESOURCE_EXHAUSTED for an oversize message has no RetryInfo: one attempt."""
+    from completer_fixtures import sphere_input
+
+    settings = CompleterSettings(host="127.0.0.1", port=0, grace_s=0.0, max_message_mib=0.5)
+    server, _ = build_completer_server(settings, PriorStore({"strawberry": _prior("strawberry")}))
+    try:
+        with CompleterClient(f"127.0.0.1:{server.port}", max_attempts=5) as client:
+            attempts = []
+            send = client._stub.Complete
+            client._stub.Complete = lambda *a, **k: attempts.append(1) or send(*a, **k)
+            with pytest.raises(ResourceExhaustedError, match="larger than max"):
+                client.complete(sphere_input(n_points=100_000))  # 1.2 MB of points
+        assert len(attempts) == 1
+    finally:
+        server.stop(0)
