@@ -34,7 +34,9 @@ class SpeciesInfo:
     # - latent_weight: depends on the shipped prior's code scale ("Latent weight");
     # - relative_decrease_tolerance, hypothesis_iterations: a looser LM stop and shorter
     #   hypothesis fits bring the pepper under its time target at equal accuracy; on
-    #   strawberries they were mixed ("CPU sampling defaults").
+    #   strawberries they were mixed ("CPU sampling defaults");
+    # - restart_below_coverage: refitting mostly unseen strawberries from five rotations fixed
+    #   their axis ambiguity; peppers did not need it ("Restarts of mostly unseen fruits").
     completer_defaults: Mapping[str, float | int | bool]
 
 
@@ -52,6 +54,7 @@ SPECIES: dict[str, SpeciesInfo] = {
                 "latent_weight": 3e-5,
                 "relative_decrease_tolerance": 1e-2,
                 "hypothesis_iterations": 2,
+                "restart_below_coverage": 0.0,
             }
         ),
     ),
@@ -68,6 +71,7 @@ SPECIES: dict[str, SpeciesInfo] = {
                 "latent_weight": 2e-4,
                 "relative_decrease_tolerance": 3e-3,
                 "hypothesis_iterations": 3,
+                "restart_below_coverage": 0.45,
             }
         ),
     ),

@@ -7,10 +7,11 @@ Usage: .venv/bin/python scripts/completer_ab.py --species sweet_pepper [--first-
 This host's speed drifts by up to 30 % within minutes, so two benchmark runs one after the other
 can differ more than the change under test. Here every case is completed A, B, A, B, ...
 (`--repeats` times each, in one process, wire-format input as in `fruitmap bench completer`);
-the drift hits both arms alike. Prints one markdown row per arm: median time per fruit, the
-median of the per-case time ratios B / A, median LM iterations, and the mean (median) chamfer,
-F-score@5mm, E_rot and E_tran. Priors default to the shipped one; params are
-`CompletionParams` overrides, e.g. '{"relative_decrease_tolerance": 0.01}'.
+the drift hits both arms alike. Prints one markdown row per arm: median and mean time per fruit
+(each fruit's median over the repeats), the median of the per-case time ratios B / A, median LM
+iterations, and the mean (median) chamfer, F-score@5mm, E_rot and E_tran. Priors default to
+the shipped one; params are `CompletionParams` overrides, e.g.
+'{"relative_decrease_tolerance": 0.01}'.
 """
 
 from __future__ import annotations
@@ -83,10 +84,10 @@ def main() -> None:
     a, b = np.array(rows["a"]), np.array(rows["b"])
     ratio = float(np.median(b[:, 0] / a[:, 0]))
     print(
-        "| arm | prior | params | median s / fruit | B / A time | iterations "
+        "| arm | prior | params | median s / fruit | mean s / fruit | B / A time | iterations "
         "| chamfer mm | F@5mm % | E_rot deg | E_tran mm |"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for arm, values, shown_ratio in (("A", a, 1.0), ("B", b, ratio)):
         prior_name = getattr(args, f"prior_{arm.lower()}") or "shipped"
         params = getattr(args, f"params_{arm.lower()}")
@@ -95,7 +96,8 @@ def main() -> None:
         )
         print(
             f"| {arm} | {prior_name} | `{params}` | {np.median(values[:, 0]):.3f} "
-            f"| {shown_ratio:.3f} | {np.median(values[:, 1]):.0f} | {accuracy} |"
+            f"| {values[:, 0].mean():.3f} | {shown_ratio:.3f} | {np.median(values[:, 1]):.0f} "
+            f"| {accuracy} |"
         )
 
 

@@ -234,6 +234,10 @@ def _huge_principal_point(r):
     r.views[0].intrinsics.cx = 1e300
 
 
+def _coverage_above_one(r):
+    r.parameters.restart_below_coverage = 1.5
+
+
 def _png_bomb_depth(r):
     # 20000 x 20000 declared: it would decode to 800 MB (a real one of zeros is only 0.78 MB).
     r.views[0].depth.CopyFrom(
@@ -295,6 +299,7 @@ BAD_INPUTS = [
     (_far_points, "OUT_OF_RANGE", "points"),
     (_far_camera, "OUT_OF_RANGE", "views[1].t_world_camera"),
     (_huge_principal_point, "BAD_INTRINSICS", "views[0].intrinsics"),
+    (_coverage_above_one, "BAD_PARAMETER", "parameters.restart_below_coverage"),
     (_png_bomb_depth, "IMAGE_TOO_LARGE", "views[0].depth"),
     (_too_many_pixels_in_all, "IMAGE_TOO_LARGE", "views"),
     (_too_many_ray_samples, "BAD_PARAMETER", "parameters"),

@@ -28,3 +28,11 @@ def test_unset_fields_take_the_species_value_and_set_fields_win(species: str) ->
     explicit = resolved_params(species, CompletionParams(latent_weight=0.0005))
     assert explicit.latent_weight == 0.0005
     assert explicit.surface_huber_m == info.completer_defaults["surface_huber_m"]
+
+
+@pytest.mark.parametrize("species", sorted(SPECIES))
+def test_every_species_sets_every_field_that_defaults_to_unset(species: str) -> None:
+    resolved = resolved_params(species, CompletionParams())
+    unset = [f.name for f in dataclasses.fields(resolved) if getattr(resolved, f.name) is None]
+    # The mesh step comes from SpeciesInfo.mesh_resolution_m (the prior files' species constant).
+    assert unset == ["mesh_resolution_m"], f"{species} has no default for {unset}"

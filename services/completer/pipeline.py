@@ -13,6 +13,7 @@ import time
 import numpy as np
 
 from fruitmap.completer import lm, plausibility
+from fruitmap.completer.coverage import observed_fraction
 from fruitmap.completer.decoding import evaluate_sdf_values
 from fruitmap.completer.initialisation import (
     at_submap_density,
@@ -87,13 +88,22 @@ def _admissible_region(decoder, guess, prior, bounds: plausibility.PlausibilityB
     return admissible
 
 
+def _rotation_starts(guess, prior, count: int, tilt_deg: float) -> list[FitState]:
+    """Upright and `count - 1` tilted rotations about the box-based centre, with the box-based
+    scale and the mean latent: the starts of the hypotheses and of the restarts."""
+    scale, _, _ = sim3.split(guess.T_world_object)
+    mean = mean_shape_extent(prior)
+    centre = guess.T_world_object[:3, 3] + scale * mean.centre
+    return [
+        FitState(sim3.inverse(pose_at(centre, scale, R, mean)), guess.latent.copy())
+        for R in tilt_hypotheses(guess.view_direction, count, tilt_deg)
+    ]
+
+
 def _best_hypothesis(
     decoder, guess, prior, points: np.ndarray, params: CompletionParams, stop_check, admissible
 ) -> FitState:
     """Fit each rotation hypothesis for a few points-only iterations; keep the lowest cost."""
-    scale, _, _ = sim3.split(guess.T_world_object)
-    mean = mean_shape_extent(prior)
-    centre = guess.T_world_object[:3, 3] + scale * mean.centre
     start = FitState(sim3.inverse(guess.T_world_object), guess.latent.copy())
     count = params.rotation_hypotheses
     if count <= 1 or params.hypothesis_iterations <= 0:
@@ -109,13 +119,15 @@ def _best_hypothesis(
         huber_start_iteration=0,
     )
     best, best_cost = start, np.inf
-    for R in tilt_hypotheses(guess.view_direction, count, params.hypothesis_tilt_deg):
-        state = FitState(sim3.inverse(pose_at(centre, scale, R, mean)), guess.latent.copy())
+    for state in _rotation_starts(guess, prior, count, params.hypothesis_tilt_deg):
         result = lm.solve(problem, state, settings, stop_check)
         if result.cost < best_cost:
             best, best_cost = result.state, result.cost
     # Only the rotation is taken from the short fit; centre, scale and latent restart from the
     # box-based guess so that the full fit starts from the same place for every hypothesis.
+    scale, _, _ = sim3.split(guess.T_world_object)
+    mean = mean_shape_extent(prior)
+    centre = guess.T_world_object[:3, 3] + scale * mean.centre
     _, R_best, _ = sim3.split(sim3.inverse(best.T_object_world))
     return FitState(sim3.inverse(pose_at(centre, scale, R_best, mean)), guess.latent.copy())
 
@@ -267,37 +279,56 @@ def _complete(
     if stop_check is not None:
         stop_check()  # the mesh costs about one more iteration: not for a request already gone
 
-    # 3. Plausibility, then the mesh in the world frame.
+    # 3. The mesh in the world frame, and how much of it the points cover.
+    vertices_world, faces = _world_mesh(decoder, fit.state, prior, resolution)
+    coverage = observed_fraction(vertices_world, guess.points_world)
+    t_meshed = time.perf_counter()
+
+    # 4. A mostly unseen fruit: refit from several rotations, keep the lowest-cost plausible
+    # fit (docs/completer.md, "Restarts of mostly unseen fruits"). Not for a given start pose.
+    restart_s, restart_note = 0.0, ""
+    if start is None and params.restart_rotations > 0 and coverage < params.restart_below_coverage:
+        t_restart = time.perf_counter()
+        starts = _rotation_starts(
+            guess, prior, params.restart_rotations, params.hypothesis_tilt_deg
+        )
+        candidates = [fit] + [lm.solve(problem, state, settings, stop_check) for state in starts]
+        kept = _lowest_cost_plausible(candidates, bounds)
+        restart_note = (
+            f"; observed fraction {coverage:.2f} < {params.restart_below_coverage:g}: refitted "
+            f"from {len(starts)} rotations, kept "
+            + ("the first fit" if kept == 0 else f"rotation {kept - 1} (0 = upright)")
+        )
+        if kept != 0:
+            fit = candidates[kept]
+            if stop_check is not None:
+                stop_check()
+            vertices_world, faces = _world_mesh(decoder, fit.state, prior, resolution)
+            coverage = observed_fraction(vertices_world, guess.points_world)
+        restart_s = time.perf_counter() - t_restart
+    t_end = time.perf_counter()
+
+    # 5. Plausibility of the kept fit, reported as the status.
     T_world_object = sim3.inverse(fit.state.T_object_world)
     scale, _, _ = sim3.split(T_world_object)
     reasons = plausibility.check(T_world_object, bounds)
-    mesh = mesh_from_sdf(
-        decoder,
-        fit.state.latent,
-        radius_m=prior.radius_bound_m,
-        clamp_m=prior.clamp_distance_m,
-        resolution_m=resolution,
-    )
-    vertices_world = sim3.act(T_world_object, np.asarray(mesh.vertices)).astype(np.float32)
-    t_end = time.perf_counter()
-
     if reasons:
         status = CompletionStatus.IMPLAUSIBLE
     elif fit.status.converged:
         status = CompletionStatus.CONVERGED
     else:
         status = CompletionStatus.MAX_ITERATIONS
-    message = f"LM {fit.status.value} after {fit.iterations} iterations{retry_note}"
+    message = f"LM {fit.status.value} after {fit.iterations} iterations{retry_note}{restart_note}"
     if reasons:
         message += "; implausible: " + "; ".join(reasons)
-    optimise_s = t_optimised - t_initialised
+    optimise_s = t_optimised - t_initialised + restart_s  # the restarts' meshing included
     return CompletionResult(
         species=inp.species,
         T_world_object=T_world_object,
         scale=float(scale),
         latent=np.asarray(fit.state.latent, dtype=np.float64),
         vertices_world=vertices_world,
-        faces=np.asarray(mesh.faces, dtype=np.int32),
+        faces=faces,
         status=status,
         status_message=message,
         iterations=fit.iterations,
@@ -308,7 +339,32 @@ def _complete(
             "total_s": t_end - t_start,
             "initialise_s": t_initialised - t_start,
             "optimise_s": optimise_s,
-            "mesh_s": t_end - t_optimised,
-            "per_iteration_s": optimise_s / max(fit.iterations, 1),
+            "mesh_s": t_meshed - t_optimised,
+            "per_iteration_s": (t_optimised - t_initialised) / max(fit.iterations, 1),
         },
+        observed_fraction=coverage,
     )
+
+
+def _world_mesh(decoder, state: FitState, prior, resolution_m: float):
+    """(vertices (V, 3) float32 in the world, faces (F, 3) int32) of a fitted state."""
+    mesh = mesh_from_sdf(
+        decoder,
+        state.latent,
+        radius_m=prior.radius_bound_m,
+        clamp_m=prior.clamp_distance_m,
+        resolution_m=resolution_m,
+    )
+    T_world_object = sim3.inverse(state.T_object_world)
+    vertices_world = sim3.act(T_world_object, np.asarray(mesh.vertices)).astype(np.float32)
+    return vertices_world, np.asarray(mesh.faces, dtype=np.int32)
+
+
+def _lowest_cost_plausible(fits: list, bounds: plausibility.PlausibilityBounds) -> int:
+    """Index of the lowest-cost fit among the plausible ones (among all if none is)."""
+    plausible = [
+        i
+        for i, fit in enumerate(fits)
+        if not plausibility.check(sim3.inverse(fit.state.T_object_world), bounds)
+    ]
+    return min(plausible or range(len(fits)), key=lambda i: fits[i].cost)

@@ -67,6 +67,7 @@ _FLOAT_RANGES = {
     "mesh_resolution_m": (0.0005, 0.02, True),  # finer: see meshing.MAX_GRID_NODES
     "damping": (0.0, 1e6, True),
     "relative_decrease_tolerance": (0.0, 0.5, True),
+    "restart_below_coverage": (0.0, 1.0, True),
 }
 _INT_RANGES = {
     "max_iterations": (1, 1000),
@@ -76,6 +77,7 @@ _INT_RANGES = {
     "ray_samples": (2, 512),
     "seed": (0, 2**32 - 1),
     "rotation_hypotheses": (1, 64),
+    "restart_rotations": (1, 64),
 }
 _BOOL_FIELDS = ("use_surface_term", "use_depth_term", "use_mask_term", "use_latent_term")
 
@@ -372,6 +374,7 @@ def response_from_result(
             optimise_s=timings.get("optimise_s", 0.0),
             mesh_s=timings.get("mesh_s", 0.0),
         ),
+        observed_fraction=float(result.observed_fraction),
     )
 
 
@@ -397,4 +400,5 @@ def result_from_response(response: completer_pb2.CompleteResponse) -> Completion
             "optimise_s": timings.optimise_s,
             "mesh_s": timings.mesh_s,
         },
+        observed_fraction=response.observed_fraction,
     )

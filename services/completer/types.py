@@ -78,6 +78,14 @@ class CompletionParams:
     # (1e-2 sweet pepper, 3e-3 strawberry; 3e-3 took 30 % fewer iterations than 1e-3 at equal
     # accuracy, 1e-2 another 6-9 % of the pepper's time).
     relative_decrease_tolerance: float | None = None
+    # A fit whose completed surface was mostly unseen (observed fraction below this: the share of
+    # mesh vertices within 4 mm of a cleaned point) is refitted from `restart_rotations` starts
+    # (upright and tilted by `hypothesis_tilt_deg` all around), and the lowest-cost plausible
+    # fit is kept: with a third of a strawberry seen, poses 20-50 degrees apart fit alike and
+    # one start often ends in the wrong one. None = the species' (0.45 strawberry, 0 = never
+    # for sweet pepper).
+    restart_below_coverage: float | None = None
+    restart_rotations: int = 5
 
 
 # Named sets of overrides. "paper": the paper's Sec. IV sampling and latent weight (the
@@ -122,6 +130,8 @@ class CompletionResult:
     term_costs: dict[str, float]
     cost_history: list[float]
     timings: dict[str, float]  # "total_s", "initialise_s", "optimise_s", "mesh_s"
+    # Share of the completed surface (mesh vertices) within 4 mm of an observed point.
+    observed_fraction: float = 0.0
 
 
 # Called between LM iterations; raises (DeadlineExceededError / CancelledError) to stop.
