@@ -178,6 +178,7 @@ def summarise(rows: list[dict]) -> dict:
                 "cases": len(group),
                 "failed": len(group) - len(ok),
                 "median_time_s": _median([r["time_s"] for r in ok]),
+                "mean_time_s": _mean([r["time_s"] for r in ok]),
             }
             for key in ("chamfer_mm", "fscore", "rotation_error_deg", "translation_error_mm"):
                 entry[f"mean_{key}"] = _mean([r.get(key) for r in ok])
@@ -207,14 +208,14 @@ def _grpc_overhead(rows: list[dict]) -> dict:
 
 def markdown_table(summary: dict, overhead: dict) -> str:
     lines = [
-        "| species | variant | median time / fruit (s) | chamfer (mm) | F-score@5mm (%) "
+        "| species | variant | median (mean) time / fruit (s) | chamfer (mm) | F-score@5mm (%) "
         "| E_rot (deg) | E_tran (mm) | failed |",
         "|---|---|---|---|---|---|---|---|",
     ]
     for species, variants in summary.items():
         for variant, e in variants.items():
             lines.append(
-                f"| {species} | {variant} | {e['median_time_s']:.3f} "
+                f"| {species} | {variant} | {e['median_time_s']:.3f} ({e['mean_time_s']:.3f}) "
                 f"| {e['mean_chamfer_mm']:.2f} ({e['median_chamfer_mm']:.2f}) "
                 f"| {100 * e['mean_fscore']:.1f} ({100 * e['median_fscore']:.1f}) "
                 f"| {e['mean_rotation_error_deg']:.1f} ({e['median_rotation_error_deg']:.1f}) "
@@ -222,7 +223,10 @@ def markdown_table(summary: dict, overhead: dict) -> str:
                 f"({e['median_translation_error_mm']:.1f}) | {e['failed']}/{e['cases']} |"
             )
     lines.append("")
-    lines.append("Accuracy columns: mean (median) over the cases; time: median.")
+    lines.append(
+        "Accuracy columns: mean (median) over the cases; time: median (mean) over the cases of "
+        "each case's median over the repeats."
+    )
     for species, o in overhead.items():
         lines.append(
             f"- {species}: gRPC round trip / in-process time, median over cases: "
