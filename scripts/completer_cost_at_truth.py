@@ -28,7 +28,7 @@ from fruitmap.cli.bench_completer import VARIANTS
 def main() -> None:
     import torch
 
-    from fruitmap.completer.pipeline import complete
+    from fruitmap.completer.pipeline import complete, rotation_start_poses
     from fruitmap.completer.request_codec import input_from_request, request_from_input
     from fruitmap.completer.types import CompletionParams
     from fruitmap.evaluation import metrics
@@ -72,7 +72,7 @@ def main() -> None:
             if args.starts:
                 fits = [
                     complete(inp, prior, start_T_world_object=start)
-                    for start in hypothesis_starts(inp, prior, args.starts)
+                    for start in rotation_start_poses(inp, prior, args.starts)
                 ]
                 best = min(fits, key=lambda fit: sum(fit.term_costs.values()))
                 rotation = metrics.rotation_error_deg(best.T_world_object, case.T_world_object)
@@ -82,28 +82,6 @@ def main() -> None:
                 f"| {c0:.2f} / {c1:.2f} | {k0:.3e} / {k1:.3e} | {t0} | {t1} |{extra}",
                 flush=True,
             )
-
-
-def hypothesis_starts(inp, prior, count: int) -> list:
-    """T_world_object of the initialisation's `count` rotation hypotheses (as pipeline.py)."""
-    import numpy as np
-
-    from fruitmap.completer.initialisation import (
-        initial_guess,
-        mean_shape_extent,
-        pose_at,
-        tilt_hypotheses,
-    )
-    from fruitmap.geometry import sim3
-
-    cameras = np.array([view.T_world_camera[:3, 3] for view in inp.views]).reshape(-1, 3)
-    guess = initial_guess(inp.points_world, cameras, prior)
-    mean = mean_shape_extent(prior)
-    scale, _, _ = sim3.split(guess.T_world_object)
-    centre = guess.T_world_object[:3, 3] + scale * mean.centre
-    return [
-        pose_at(centre, scale, R, mean) for R in tilt_hypotheses(guess.view_direction, count, 30.0)
-    ]
 
 
 if __name__ == "__main__":

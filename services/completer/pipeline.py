@@ -189,22 +189,8 @@ def _complete(
         )
 
     # 1. Initialisation: cleaned points, box-based pose, mean latent, rotation hypotheses.
-    cameras = np.array([np.asarray(v.T_world_camera)[:3, 3] for v in inp.views]).reshape(-1, 3)
     bounds = plausibility.bounds_for(info.height_range_m, mean_shape_extent(prior).height_m)
-    points_world = at_submap_density(np.asarray(inp.points_world, dtype=np.float64), rng)
-    if params.view_consistency and inp.views:
-        contradicted = contradicted_points(points_world, inp.views)
-        # Only a clean-up: if the views contradicted nearly everything (e.g. poses that do not
-        # match the points), the points are kept as they are.
-        if np.count_nonzero(~contradicted) >= max(10, len(points_world) // 2):
-            points_world = points_world[~contradicted]
-    guess = initial_guess(
-        points_world,
-        cameras,
-        prior,
-        cluster_eps_m=params.cluster_eps_m,
-        scale_range=bounds.scale_range,
-    )
+    guess = _initial_guess(inp, prior, params, bounds, rng)
     points = guess.points_world
     if len(points) > params.surface_points:
         points = points[rng.choice(len(points), params.surface_points, replace=False)]
@@ -344,6 +330,36 @@ def _complete(
         },
         observed_fraction=coverage,
     )
+
+
+def _initial_guess(inp: CompletionInput, prior, params: CompletionParams, bounds, rng):
+    """The 3 mm average, the view-consistency clean-up and the box-based initial guess."""
+    cameras = np.array([np.asarray(v.T_world_camera)[:3, 3] for v in inp.views]).reshape(-1, 3)
+    points_world = at_submap_density(np.asarray(inp.points_world, dtype=np.float64), rng)
+    if params.view_consistency and inp.views:
+        contradicted = contradicted_points(points_world, inp.views)
+        # Only a clean-up: if the views contradicted nearly everything (e.g. poses that do not
+        # match the points), the points are kept as they are.
+        if np.count_nonzero(~contradicted) >= max(10, len(points_world) // 2):
+            points_world = points_world[~contradicted]
+    return initial_guess(
+        points_world,
+        cameras,
+        prior,
+        cluster_eps_m=params.cluster_eps_m,
+        scale_range=bounds.scale_range,
+    )
+
+
+def rotation_start_poses(inp: CompletionInput, prior, count: int) -> list[np.ndarray]:
+    """T_world_object of the `count` rotation starts that the completion of `inp` would use
+    (hypotheses and restarts), for diagnostics that fit from each of them."""
+    info = species_info(inp.species)
+    params = resolved_params(inp.species, inp.params)
+    bounds = plausibility.bounds_for(info.height_range_m, mean_shape_extent(prior).height_m)
+    guess = _initial_guess(inp, prior, params, bounds, np.random.default_rng(params.seed))
+    starts = _rotation_starts(guess, prior, count, params.hypothesis_tilt_deg)
+    return [sim3.inverse(state.T_object_world) for state in starts]
 
 
 def _world_mesh(decoder, state: FitState, prior, resolution_m: float):
