@@ -71,7 +71,7 @@ SPECIES: dict[str, SpeciesInfo] = {
                 "latent_weight": 2e-4,
                 "relative_decrease_tolerance": 3e-3,
                 "hypothesis_iterations": 3,
-                "restart_below_coverage": 0.45,
+                "restart_below_coverage": 0.4,
             }
         ),
     ),

@@ -47,9 +47,9 @@ def test_a_mostly_unseen_strawberry_is_refitted_from_several_rotations(mostly_un
     case, inp = mostly_unseen
     prior = load_prior("strawberry")
     single = complete(_with(inp, restart_below_coverage=0.0), prior)
-    restarted = complete(inp, prior)  # the species' default: restart below 0.45
+    restarted = complete(inp, prior)  # the species' default: restart below 0.4
 
-    assert single.observed_fraction < 0.45
+    assert single.observed_fraction < 0.4
     assert "refitted from" not in single.status_message
     assert metrics.rotation_error_deg(single.T_world_object, case.T_world_object) > 45.0
     assert single.status is CompletionStatus.IMPLAUSIBLE
@@ -64,7 +64,7 @@ def test_a_given_start_pose_is_never_restarted(mostly_unseen):
     _, inp = mostly_unseen
     prior = load_prior("strawberry")
     started = complete(inp, prior, start_T_world_object=_upright_pose(inp, prior))
-    assert started.observed_fraction < 0.45
+    assert started.observed_fraction < 0.4
     assert "refitted from" not in started.status_message
 
 

@@ -82,7 +82,7 @@ class CompletionParams:
     # mesh vertices within 4 mm of a cleaned point) is refitted from `restart_rotations` starts
     # (upright and tilted by `hypothesis_tilt_deg` all around), and the lowest-cost plausible
     # fit is kept: with a third of a strawberry seen, poses 20-50 degrees apart fit alike and
-    # one start often ends in the wrong one. None = the species' (0.45 strawberry, 0 = never
+    # one start often ends in the wrong one. None = the species' (0.4 strawberry, 0 = never
     # for sweet pepper).
     restart_below_coverage: float | None = None
     restart_rotations: int = 5
