@@ -63,8 +63,10 @@ def test_a_mostly_unseen_strawberry_is_refitted_from_several_rotations(mostly_un
 def test_a_given_start_pose_is_never_restarted(mostly_unseen):
     _, inp = mostly_unseen
     prior = load_prior("strawberry")
-    started = complete(inp, prior, start_T_world_object=_upright_pose(inp, prior))
-    assert started.observed_fraction < 0.4
+    eager = _with(inp, restart_below_coverage=0.9)  # any fit of this fruit would be restarted
+    assert "refitted from" in complete(eager, prior).status_message
+    started = complete(eager, prior, start_T_world_object=_upright_pose(inp, prior))
+    assert started.observed_fraction < 0.9
     assert "refitted from" not in started.status_message
 
 
