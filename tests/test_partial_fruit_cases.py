@@ -71,7 +71,8 @@ def test_summary_medians_and_failures():
     ]
     entry = summarise(rows)["s"]["full"]
     assert entry["failed"] == 1 and entry["cases"] == 3
-    assert entry["median_time_s"] == 2.0
+    assert entry["median_time_s"] == 2.0 and entry["mean_time_s"] == 2.0  # failures excluded
     assert entry["mean_chamfer_mm"] == 3.0
     assert entry["mean_fscore"] == pytest.approx(0.8)
-    assert "| s | full | 2.000 | 3.00 (3.00) | 80.0 (80.0) |" in markdown_table(summarise(rows), {})
+    table = markdown_table(summarise(rows), {})
+    assert "| s | full | 2.000 (2.000) | 3.00 (3.00) | 80.0 (80.0) |" in table
