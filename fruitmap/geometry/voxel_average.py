@@ -22,7 +22,7 @@ def voxel_downsample(points: np.ndarray, voxel_m: float) -> np.ndarray:
     low = keys.min(axis=0)
     size = keys.max(axis=0) - low + 1
     if float(np.prod(size.astype(np.float64))) < _MAX_LINEAR_KEYS:
-        # One int64 per voxel, ordered like the rows (i, j, k): a 1-D unique is ~20x faster
+        # One int64 per voxel, ordered like the rows (i, j, k): a 1-D unique is ~16x faster
         # than a row-wise one (1M points: 0.13 s against 2.1 s).
         offset = keys - low
         linear = (offset[:, 0] * size[1] + offset[:, 1]) * size[2] + offset[:, 2]
