@@ -148,20 +148,16 @@ def image_from_proto(message: common_pb2.Image, field: str) -> np.ndarray:
     The size is checked from the header first (image_size_from_proto), so an image that would
     decode to more than MAX_IMAGE_PIXELS is refused before any allocation.
     """
-    image_size_from_proto(message, field)
+    image_size_from_proto(message, field)  # also rejects an unspecified encoding
     if message.encoding == common_pb2.IMAGE_ENCODING_RAW:
         return ndarray_from_proto(message.raw, f"{field}.raw")
-    if message.encoding in (common_pb2.IMAGE_ENCODING_PNG, common_pb2.IMAGE_ENCODING_JPEG):
-        buffer = np.frombuffer(message.encoded, dtype=np.uint8)
-        image = cv2.imdecode(buffer, cv2.IMREAD_UNCHANGED)
-        if image is None:
-            raise InvalidArgumentError(
-                f"{field}: bytes are not a decodable image", reason="BAD_IMAGE"
-            )
-        if image.ndim == 3:
-            image = cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
-        return image
-    raise InvalidArgumentError(f"{field}: image encoding is unspecified", reason="BAD_ENCODING")
+    buffer = np.frombuffer(message.encoded, dtype=np.uint8)  # PNG or JPEG
+    image = cv2.imdecode(buffer, cv2.IMREAD_UNCHANGED)
+    if image is None:
+        raise InvalidArgumentError(f"{field}: bytes are not a decodable image", reason="BAD_IMAGE")
+    if image.ndim == 3:
+        image = cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
+    return image
 
 
 def _matrix_from(values, field: str) -> np.ndarray:

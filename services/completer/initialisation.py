@@ -39,9 +39,9 @@ def at_submap_density(
     """The points averaged per 3 mm voxel (the fruit submap's density), at most `max_points`.
 
     The clean-up below links every pair of points within 1 cm, so its memory grows with density
-    times count: 100k raw points on a 4 cm sphere took 24 s and 5.4 GB, 300k were killed for
-    memory on a 24 GB machine. Points that already are a 3 mm submap's (the mapper's, the
-    benchmark's) come back unchanged.
+    times count: 100k raw points on a 4 cm sphere took 26 s and 5.3 GB, 300k were killed for
+    memory on a 24 GB machine (docs/api.md, "Limits"). Points that already are a 3 mm
+    submap's (the mapper's, the benchmark's) come back unchanged.
     """
     points = voxel_downsample(points, voxel_m)
     if len(points) > max_points:

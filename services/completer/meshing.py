@@ -50,7 +50,8 @@ def _nodes_of_cells(cells: np.ndarray) -> np.ndarray:
 
 
 # At most this many grid nodes (~322^3: sweet pepper's +-8 cm at 0.5 mm). Meshing the pepper
-# at 0.5 mm took 5.6 s and 1.5 GB; the dense lattice and its masks grow with the node count.
+# at 0.5 mm took 4.9 s and 1.6 GB (docs/api.md, "Limits"); the dense lattice and its masks
+# grow with the node count.
 MAX_GRID_NODES = 2**25
 
 

@@ -88,15 +88,20 @@ def _admissible_region(decoder, guess, prior, bounds: plausibility.PlausibilityB
     return admissible
 
 
-def _rotation_starts(guess, prior, count: int, tilt_deg: float) -> list[FitState]:
-    """Upright and `count - 1` tilted rotations about the box-based centre, with the box-based
-    scale and the mean latent: the starts of the hypotheses and of the restarts."""
+def _box_start(guess, prior, R_world_object: np.ndarray) -> FitState:
+    """Rotation `R_world_object` about the box-based centre, with the box-based scale and the
+    mean latent."""
     scale, _, _ = sim3.split(guess.T_world_object)
     mean = mean_shape_extent(prior)
     centre = guess.T_world_object[:3, 3] + scale * mean.centre
+    T_world_object = pose_at(centre, scale, R_world_object, mean)
+    return FitState(sim3.inverse(T_world_object), guess.latent.copy())
+
+
+def _rotation_starts(guess, prior, count: int, tilt_deg: float) -> list[FitState]:
+    """Upright and `count - 1` tilted box-based starts: those of the hypotheses and restarts."""
     return [
-        FitState(sim3.inverse(pose_at(centre, scale, R, mean)), guess.latent.copy())
-        for R in tilt_hypotheses(guess.view_direction, count, tilt_deg)
+        _box_start(guess, prior, R) for R in tilt_hypotheses(guess.view_direction, count, tilt_deg)
     ]
 
 
@@ -125,11 +130,8 @@ def _best_hypothesis(
             best, best_cost = result.state, result.cost
     # Only the rotation is taken from the short fit; centre, scale and latent restart from the
     # box-based guess so that the full fit starts from the same place for every hypothesis.
-    scale, _, _ = sim3.split(guess.T_world_object)
-    mean = mean_shape_extent(prior)
-    centre = guess.T_world_object[:3, 3] + scale * mean.centre
     _, R_best, _ = sim3.split(sim3.inverse(best.T_object_world))
-    return FitState(sim3.inverse(pose_at(centre, scale, R_best, mean)), guess.latent.copy())
+    return _box_start(guess, prior, R_best)
 
 
 def complete(
