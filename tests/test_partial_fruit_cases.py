@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
+import trimesh
 
 from fruitmap.cli.bench_completer import markdown_table, summarise
 from fruitmap.completer.request_codec import MIN_POINTS, input_from_request, request_from_input
-from fruitmap.evaluation.partial_fruit_cases import VIEWS, make_case
+from fruitmap.evaluation.partial_fruit_cases import VIEWS, make_case, partial_fruit_cases
 from fruitmap.species import SCENE_SEEDS
 
 
@@ -76,3 +79,66 @@ def test_summary_medians_and_failures():
     assert entry["mean_fscore"] == pytest.approx(0.8)
     table = markdown_table(summarise(rows), {})
     assert "| s | full | 2.000 (2.000) | 3.00 (3.00) | 80.0 (80.0) |" in table
+
+
+def _ellipsoid(radii_m) -> trimesh.Trimesh:
+    mesh = trimesh.creation.icosphere(subdivisions=3)
+    mesh.apply_scale(radii_m)
+    return mesh
+
+
+def test_given_shapes_replace_the_procedural_ones_in_turn():
+    shapes = [(_ellipsoid([0.03, 0.03, 0.04]), "tall"), (_ellipsoid([0.04, 0.035, 0.03]), "flat")]
+    cases = partial_fruit_cases("sweet_pepper", 3, shapes=shapes)
+    assert [c.shape_source for c in cases] == ["tall", "flat", "tall"]
+    for case, (mesh, _) in zip(cases, shapes + shapes[:1], strict=True):
+        R, t = case.T_world_object[:3, :3], case.T_world_object[:3, 3]
+        np.testing.assert_allclose(case.mesh_world.vertices, mesh.vertices @ R.T + t, atol=1e-12)
+        # The observed points are on the given shape, not on a procedural pepper.
+        from scipy.spatial import cKDTree
+
+        distance_m, _ = cKDTree(case.mesh_world.sample(20000)).query(case.inp.points_world)
+        assert np.median(distance_m) < 0.003
+    # The caller's meshes are left as they were.
+    np.testing.assert_allclose(np.ptp(shapes[0][0].vertices, axis=0), [0.06, 0.06, 0.08], atol=1e-6)
+    # Same visibility targets and poses as the procedural set of the same size.
+    procedural = partial_fruit_cases("sweet_pepper", 3)
+    assert [c.seed for c in cases] == [c.seed for c in procedural]
+
+
+def test_bench_completer_on_given_meshes_writes_a_table_per_shape(tmp_path, capsys):
+    from fruitmap.cli.main import main
+
+    meshes = tmp_path / "meshes"
+    meshes.mkdir()
+    _ellipsoid([0.035, 0.033, 0.04]).export(meshes / "round.ply")
+    out = tmp_path / "bench"
+    argv = ["bench", "completer", "--species", "sweet_pepper", "--count", "2", "--repeats", "1"]
+    argv += ["--variants", "full", "--no-grpc", "--fruit-meshes", str(meshes), "--out", str(out)]
+    assert main(argv) == 0
+    document = json.loads((out / "completer.json").read_text())
+    assert document["fruit_meshes"] == str(meshes) and document["mesh_scale"] == 1.0
+    assert "--fruit-meshes" in document["command"]
+    assert [row["shape"] for row in document["cases"]] == ["round.ply", "round.ply"]
+    # A sphere-like 7 cm fruit is within what the pepper prior can fit from partial views.
+    assert all(row["chamfer_mm"] < 5.0 for row in document["cases"])
+    table = (out / "completer.md").read_text()
+    assert "Per given shape" in table and "| sweet_pepper | round.ply | 2 |" in table
+
+
+@pytest.mark.parametrize(
+    ("extra", "reason"),
+    [
+        (["--mesh-scale", "0"], "BAD_ARG"),
+        (["--mesh-scale", "nan"], "BAD_ARG"),
+        ([], "BAD_MESH_DIR"),
+    ],
+)
+def test_bench_completer_rejects_bad_mesh_options(tmp_path, capsys, extra, reason):
+    from fruitmap.cli.main import main
+
+    argv = ["bench", "completer", "--count", "1", "--variants", "full", "--no-grpc"]
+    argv += ["--fruit-meshes", str(tmp_path / "missing"), "--out", str(tmp_path / "o"), *extra]
+    assert main(argv) == 1
+    assert f"[{reason}]" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()

@@ -9,6 +9,11 @@ right after its in-process run on the same case, so the round
 trip is compared pairwise on the same machine load. Metrics are those of fruitmap.evaluation
 .metrics against the true mesh and pose. Writes OUT/completer.json (every case) and
 OUT/completer.md (the summary table).
+
+With --fruit-meshes DIR the true shapes are the meshes of DIR instead of procedural ones (object
+frame, as `fruitmap scans import` writes real scans; the same folder `fruitmap synth
+--fruit-meshes` takes), case i having mesh i mod N; --mesh-scale brings them to the species'
+size, and the summary gains a table per mesh.
 """
 
 from __future__ import annotations
@@ -76,8 +81,33 @@ def register(subparsers) -> None:
     parser.add_argument(
         "--prior", action="append", default=[], help="prior file to use for its species"
     )
+    parser.add_argument(
+        "--fruit-meshes",
+        help="folder of object-frame meshes (e.g. real scans after `fruitmap scans import`) to "
+        "use as the true shapes instead of procedural ones",
+    )
+    parser.add_argument(
+        "--mesh-scale",
+        type=float,
+        default=1.0,
+        help="scale applied to the --fruit-meshes shapes (e.g. 0.5 to bring 50-100 mm scans to "
+        "strawberry size; default 1)",
+    )
     parser.add_argument("--out", default="out/bench/completer", help="output folder")
     parser.set_defaults(func=run)
+
+
+def _given_shapes(args: argparse.Namespace) -> list | None:
+    """The --fruit-meshes shapes scaled by --mesh-scale, as (mesh, file name) pairs, or None."""
+    from fruitmap.synth.fruits import load_fruit_meshes
+
+    if args.fruit_meshes is None:
+        return None
+    shapes = []
+    for mesh, path in load_fruit_meshes(args.fruit_meshes):
+        mesh.apply_scale(args.mesh_scale)
+        shapes.append((mesh, Path(path).name))
+    return shapes
 
 
 def _priors(species: list[str], files: list[str], device: str) -> dict:
@@ -236,6 +266,31 @@ def markdown_table(summary: dict, overhead: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+def shape_table(rows: list[dict], variant: str = "full") -> str:
+    """Per species and given shape, the `variant`'s mean accuracy and the fits' statuses."""
+    lines = [
+        f"| species | shape | cases | chamfer (mm) | F-score@5mm (%) | E_rot (deg) | E_tran (mm) "
+        f"| scale | statuses ({variant}) |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for species in dict.fromkeys(row["species"] for row in rows):
+        group = [r for r in rows if r["species"] == species and r["variant"] == variant]
+        for shape in dict.fromkeys(r["shape"] for r in group):
+            of_shape = [r for r in group if r["shape"] == shape]
+            ok = [r for r in of_shape if "error" not in r]
+            statuses = [r.get("status", r.get("error", "").split(":")[0]) for r in of_shape]
+            counts = ", ".join(f"{statuses.count(v)} {v}" for v in dict.fromkeys(statuses))
+            lines.append(
+                f"| {species} | {shape} | {len(of_shape)} "
+                f"| {_mean([r.get('chamfer_mm') for r in ok]):.2f} "
+                f"| {100 * _mean([r.get('fscore') for r in ok]):.1f} "
+                f"| {_mean([r.get('rotation_error_deg') for r in ok]):.1f} "
+                f"| {_mean([r.get('translation_error_mm') for r in ok]):.1f} "
+                f"| {_mean([r.get('scale') for r in ok]):.2f} | {counts} |"
+            )
+    return "\n".join(lines) + "\n"
+
+
 def _start_server_process(args: argparse.Namespace):
     """`fruitmap serve completer` on a free loopback port; returns (process, port) once SERVING."""
     import socket
@@ -305,6 +360,11 @@ def run(args: argparse.Namespace) -> int:
             f"(variants: {', '.join(VARIANTS)})",
             reason="BAD_ARG",
         )
+    if not (np.isfinite(args.mesh_scale) and 0.05 <= args.mesh_scale <= 20.0):
+        raise InvalidArgumentError(
+            f"--mesh-scale {args.mesh_scale} is not in [0.05, 20]", reason="BAD_ARG"
+        )
+    shapes = _given_shapes(args)
     commit = _git_commit()  # now: the code and priors below are loaded at this commit
     torch.set_num_threads(args.threads)
     priors = _priors(species, args.prior, args.device)
@@ -326,7 +386,7 @@ def run(args: argparse.Namespace) -> int:
                 return complete(inp, prior, device=args.device)
 
             generated = time.perf_counter()
-            cases = partial_fruit_cases(name, args.count, args.first_case)
+            cases = partial_fruit_cases(name, args.count, args.first_case, shapes)
             for case in cases:
                 # What a client sends (float32 points, millimetre depth PNGs), so that the
                 # in-process and the gRPC runs complete exactly the same input.
@@ -342,6 +402,7 @@ def run(args: argparse.Namespace) -> int:
                     "case": case.name,
                     "seed": case.seed,
                     "visibility": case.visibility,
+                    "shape": case.shape_source,
                     "points": len(case.inp.points_world),
                     "views": len(case.inp.views),
                 }
@@ -353,7 +414,7 @@ def run(args: argparse.Namespace) -> int:
                         rows.append({**base, "variant": variant, **row})
                 done = [r for r in rows if r["case"] == case.name]
                 print(
-                    f"  {case.name} visibility {case.visibility:.2f}: "
+                    f"  {case.name} ({case.shape_source}) visibility {case.visibility:.2f}: "
                     + ", ".join(
                         f"{r['variant']} {r.get('chamfer_mm', float('nan')):.2f} mm "
                         f"{r['time_s']:.2f} s"
@@ -384,12 +445,16 @@ def run(args: argparse.Namespace) -> int:
             min(r["visibility"] for r in rows),
             max(r["visibility"] for r in rows),
         ],
+        "fruit_meshes": args.fruit_meshes,
+        "mesh_scale": args.mesh_scale,
         "summary": summary,
         "grpc_overhead": overhead,
         "cases": rows,
     }
     (out / "completer.json").write_text(json.dumps(document, indent=2) + "\n")
     table = markdown_table(summary, overhead)
+    if shapes is not None:
+        table += "\nPer given shape (mean over its cases):\n\n" + shape_table(rows)
     (out / "completer.md").write_text(table)
     print(table)
     print(f"wrote {out / 'completer.json'} and {out / 'completer.md'}")
@@ -423,4 +488,8 @@ def _argv_text(args) -> str:
         parts.append(f"--variants {args.variants}")
     if args.no_grpc:
         parts.append("--no-grpc")
+    if args.fruit_meshes is not None:
+        parts.append(f"--fruit-meshes {args.fruit_meshes}")
+        if args.mesh_scale != 1.0:
+            parts.append(f"--mesh-scale {args.mesh_scale:g}")
     return " ".join(parts)

@@ -2,7 +2,9 @@
 
 Each case is one fruit as the completer meets it after mapping:
 - the true shape is `generate_fruit(species, seed)` with a seed from SCENE_SEEDS (never a
-  training shape), at a random pose tilted 0-45 degrees from upright with any yaw, scale 1;
+  training shape), or a shape the caller gives (e.g. a real scan imported into the object frame
+  by `fruitmap scans import`), at a random pose tilted 0-45 degrees from upright with any yaw,
+  scale 1;
 - 0-6 leaves (flat ellipses 1-3 fruit radii in front of it) and a background plane (the next
   row) behind it; leaves and camera arc are re-drawn until the visibility is near a per-case
   target spread over 30-90 %;
@@ -55,6 +57,7 @@ class PartialFruitCase:
     mesh_world: trimesh.Trimesh  # true complete shape, world frame
     inp: CompletionInput
     visibility: float
+    shape_source: str = "procedural"  # "procedural" or the file a given shape came from
 
 
 def _random_rotation(rng: np.random.Generator, max_tilt_deg: float) -> np.ndarray:
@@ -180,16 +183,24 @@ def _camera_arc(rng, species: str, centre: np.ndarray):
     return eyes, towards_camera / np.linalg.norm(towards_camera)
 
 
-def make_case(species: str, index: int, count: int, first: int = 0) -> PartialFruitCase:
+def make_case(
+    species: str,
+    index: int,
+    count: int,
+    first: int = 0,
+    shape: trimesh.Trimesh | None = None,
+    shape_source: str = "procedural",
+) -> PartialFruitCase:
     """Case `index` of a set of `count` starting at case number `first`: its visibility target
-    is spread over 30-90 % within the set, its seed is the case number's."""
+    is spread over 30-90 % within the set, its seed is the case number's. `shape` (object frame,
+    metres) replaces the procedural true shape; pose, leaves and views are drawn the same way."""
     from fruitmap.evaluation.metrics import sample_surface
     from fruitmap.shapes.procedural import generate_fruit
     from fruitmap.view_crops import crop_view
 
     seed = SCENE_SEEDS.start + SEED_OFFSET + first + index
     rng = np.random.default_rng(seed)
-    fruit_object = generate_fruit(species, seed)
+    fruit_object = generate_fruit(species, seed) if shape is None else shape.copy()
     radius_m = float(np.linalg.norm(fruit_object.vertices, axis=1).max())
     T_world_object = np.eye(4)
     T_world_object[:3, :3] = _random_rotation(rng, 45.0)
@@ -236,12 +247,26 @@ def make_case(species: str, index: int, count: int, first: int = 0) -> PartialFr
         mesh_world=fruit,
         inp=CompletionInput(species=species, points_world=points, views=views),
         visibility=visibility,
+        shape_source=shape_source,
     )
 
 
-def partial_fruit_cases(species: str, count: int = 20, first: int = 0) -> list[PartialFruitCase]:
+def partial_fruit_cases(
+    species: str,
+    count: int = 20,
+    first: int = 0,
+    shapes: list[tuple[trimesh.Trimesh, str]] | None = None,
+) -> list[PartialFruitCase]:
     """The benchmark's fixed cases of `species` (the same for the same `count` and `first`).
 
     `first` > 0 gives another set of fresh shapes with the same visibility spread, e.g. to check
-    on cases no setting was chosen on (`fruitmap bench completer --first-case 1000`)."""
-    return [make_case(species, index, count, first) for index in range(count)]
+    on cases no setting was chosen on (`fruitmap bench completer --first-case 1000`).
+    `shapes` ((mesh, source) pairs, e.g. from fruitmap.synth.fruits.load_fruit_meshes) replaces
+    the procedural shapes: case i has shape i mod len(shapes), so with count a multiple of
+    len(shapes) every shape is seen at visibilities spread over the whole range."""
+    if not shapes:
+        return [make_case(species, index, count, first) for index in range(count)]
+    return [
+        make_case(species, index, count, first, *shapes[index % len(shapes)])
+        for index in range(count)
+    ]
