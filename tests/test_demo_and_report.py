@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import trimesh
@@ -50,6 +51,30 @@ def test_demo_maps_completes_and_scores(tmp_path, capsys):
     assert summary["median_translation_error_mm"] < 20.0
     assert (out / "eval" / "report.md").is_file() and (out / "eval" / "errors.png").is_file()
     assert "report:" in capsys.readouterr().out
+
+
+def test_demo_hangs_the_given_meshes_and_completes_them(tmp_path, capsys):
+    meshes = tmp_path / "meshes"
+    meshes.mkdir()
+    ellipsoid = trimesh.creation.icosphere(subdivisions=3)
+    ellipsoid.apply_scale([0.036, 0.034, 0.042])
+    ellipsoid.export(meshes / "ellipsoid.ply")
+    out = tmp_path / "demo"
+    argv = ["demo", "--out", str(out), "--fruits", "2", "--frames", "20", "--seed", "3"]
+    assert main([*argv, "--threads", "1", "--fruit-meshes", str(meshes)]) == 0
+    truth = json.loads((out / "sequence" / "groundtruth" / "fruits.json").read_text())
+    assert [Path(f["source"]).name for f in truth] == ["ellipsoid.ply", "ellipsoid.ply"]
+    report = json.loads((out / "eval" / "report.json").read_text())
+    # Completed and matched (within 5 cm) against the given shapes, not procedural peppers.
+    assert report["summary"]["matched_fruits"] >= 1
+    assert report["summary"]["median_chamfer_mm"] < 10.0
+    assert "shapes from" in capsys.readouterr().out
+
+
+def test_demo_refuses_a_mesh_folder_that_is_not_one(tmp_path, capsys):
+    argv = ["demo", "--out", str(tmp_path / "demo"), "--fruit-meshes", str(tmp_path / "none")]
+    assert main(argv) == 1
+    assert "[BAD_MESH_DIR]" in capsys.readouterr().err
 
 
 def _truth(fruit_id: int, centre, mesh_path) -> GroundTruthFruit:

@@ -28,6 +28,11 @@ def register(subparsers) -> None:
     parser.add_argument("--fruits", type=int, default=6, help="fruits in the row (default 6)")
     parser.add_argument("--frames", type=int, default=90, help="frames at 15 Hz (default 90)")
     parser.add_argument("--seed", type=int, default=7)
+    parser.add_argument(
+        "--fruit-meshes",
+        help="folder of object-frame meshes (e.g. real scans after `fruitmap scans import`) to "
+        "hang as the row's fruits instead of procedural ones (as `fruitmap synth --fruit-meshes`)",
+    )
     parser.add_argument("--device", default="cpu", help="torch device: cpu or cuda")
     parser.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
     parser.set_defaults(func=run_demo)
@@ -122,7 +127,10 @@ def run_demo(args) -> int:
     out = Path(args.out)
     sequence_dir, run_dir, eval_dir = out / "sequence", out / "run", out / "eval"
     start = time.perf_counter()
-    print(f"1/3 synth: {args.frames} frames of a {args.species} row with {args.fruits} fruits")
+    shapes = f" (shapes from {args.fruit_meshes})" if args.fruit_meshes else ""
+    print(
+        f"1/3 synth: {args.frames} frames of a {args.species} row with {args.fruits} fruits{shapes}"
+    )
     generate_sequence(
         SynthConfig(
             out=sequence_dir,
@@ -131,6 +139,7 @@ def run_demo(args) -> int:
             n_frames=args.frames,
             seed=args.seed,
             overwrite=True,
+            fruit_meshes=Path(args.fruit_meshes) if args.fruit_meshes else None,
         )
     )
     print("2/3 complete every fruit (embedded completer)")
