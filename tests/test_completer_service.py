@@ -238,6 +238,10 @@ def _coverage_above_one(r):
     r.parameters.restart_below_coverage = 1.5
 
 
+def _negative_contradiction_bound(r):
+    r.parameters.max_contradicted_fraction = -0.1
+
+
 def _png_bomb_depth(r):
     # 20000 x 20000 declared: it would decode to 800 MB (a real one of zeros is only 0.78 MB).
     r.views[0].depth.CopyFrom(
@@ -300,6 +304,7 @@ BAD_INPUTS = [
     (_far_camera, "OUT_OF_RANGE", "views[1].t_world_camera"),
     (_huge_principal_point, "BAD_INTRINSICS", "views[0].intrinsics"),
     (_coverage_above_one, "BAD_PARAMETER", "parameters.restart_below_coverage"),
+    (_negative_contradiction_bound, "BAD_PARAMETER", "parameters.max_contradicted_fraction"),
     (_png_bomb_depth, "IMAGE_TOO_LARGE", "views[0].depth"),
     (_too_many_pixels_in_all, "IMAGE_TOO_LARGE", "views"),
     (_too_many_ray_samples, "BAD_PARAMETER", "parameters"),
@@ -378,6 +383,8 @@ def test_grpc_completion_equals_in_process(served, prior):
     np.testing.assert_allclose(remote.vertices_world, local.vertices_world, atol=1e-5)
     assert set(response.term_costs) == set(local.term_costs)
     assert response.timings.total_s > 0
+    assert remote.observed_fraction == pytest.approx(local.observed_fraction, abs=1e-9)
+    assert remote.contradicted_fraction == pytest.approx(local.contradicted_fraction, abs=1e-9)
 
     import io
 

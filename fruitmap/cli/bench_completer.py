@@ -143,6 +143,8 @@ def _scores(case, result) -> dict:
         "scale": float(result.scale),
         "iterations": int(result.iterations),
         "status": result.status.value,
+        "observed_fraction": float(result.observed_fraction),
+        "contradicted_fraction": float(result.contradicted_fraction),
     }
 
 

@@ -167,6 +167,7 @@ def result_json(result, *, time_s: float, server: str | None, device: str, inp) 
         "cost_history": [float(c) for c in result.cost_history],
         "timings": {k: float(v) for k, v in result.timings.items()},
         "observed_fraction": float(result.observed_fraction),
+        "contradicted_fraction": float(result.contradicted_fraction),
         "points": len(inp.points_world),
         "views": len(inp.views),
         "server": server,

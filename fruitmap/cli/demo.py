@@ -109,6 +109,8 @@ def _complete_all(sequence_dir: Path, run_dir: Path, species: str, device: str) 
                     "converged": result.converged,
                     "time_s": result.timings["total_s"],
                     "status_message": result.status_message,
+                    "observed_fraction": result.observed_fraction,
+                    "contradicted_fraction": result.contradicted_fraction,
                 },
             )
         )

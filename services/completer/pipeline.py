@@ -13,7 +13,7 @@ import time
 import numpy as np
 
 from fruitmap.completer import lm, plausibility
-from fruitmap.completer.coverage import observed_fraction
+from fruitmap.completer.coverage import contradicted_fraction, observed_fraction
 from fruitmap.completer.decoding import evaluate_sdf_values
 from fruitmap.completer.initialisation import (
     at_submap_density,
@@ -294,12 +294,19 @@ def _complete(
             vertices_world, faces = _world_mesh(decoder, fit.state, prior, resolution)
             coverage = observed_fraction(vertices_world, guess.points_world)
         restart_s = time.perf_counter() - t_restart
-    t_end = time.perf_counter()
 
-    # 5. Plausibility of the kept fit, reported as the status.
+    # 5. Plausibility of the kept fit, reported as the status: its pose, and whether the views
+    # rule out much of its surface (a shape the prior could not bend to the fruit).
+    contradicted = contradicted_fraction(vertices_world, inp.views)
+    t_end = time.perf_counter()
     T_world_object = sim3.inverse(fit.state.T_object_world)
     scale, _, _ = sim3.split(T_world_object)
     reasons = plausibility.check(T_world_object, bounds)
+    if contradicted > params.max_contradicted_fraction:
+        reasons.append(
+            f"{100 * contradicted:.0f} % of the completed surface lies where the views saw free "
+            f"space or no fruit (more than {100 * params.max_contradicted_fraction:g} %)"
+        )
     if reasons:
         status = CompletionStatus.IMPLAUSIBLE
     elif fit.status.converged:
@@ -331,6 +338,7 @@ def _complete(
             "per_iteration_s": (t_optimised - t_initialised) / max(fit.iterations, 1),
         },
         observed_fraction=coverage,
+        contradicted_fraction=contradicted,
     )
 
 

@@ -68,6 +68,7 @@ _FLOAT_RANGES = {
     "damping": (0.0, 1e6, True),
     "relative_decrease_tolerance": (0.0, 0.5, True),
     "restart_below_coverage": (0.0, 1.0, True),
+    "max_contradicted_fraction": (0.0, 1.0, True),
 }
 _INT_RANGES = {
     "max_iterations": (1, 1000),
@@ -375,6 +376,7 @@ def response_from_result(
             mesh_s=timings.get("mesh_s", 0.0),
         ),
         observed_fraction=float(result.observed_fraction),
+        contradicted_fraction=float(result.contradicted_fraction),
     )
 
 
@@ -401,4 +403,5 @@ def result_from_response(response: completer_pb2.CompleteResponse) -> Completion
             "mesh_s": timings.mesh_s,
         },
         observed_fraction=response.observed_fraction,
+        contradicted_fraction=response.contradicted_fraction,
     )

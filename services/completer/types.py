@@ -86,6 +86,9 @@ class CompletionParams:
     # for sweet pepper).
     restart_below_coverage: float | None = None
     restart_rotations: int = 5
+    # A result is reported IMPLAUSIBLE when more than this share of its mesh vertices lies where
+    # the views saw free space or saw no fruit (coverage.contradicted_fraction; 1 = never).
+    max_contradicted_fraction: float = 0.2
 
 
 # Named sets of overrides. "paper": the paper's Sec. IV sampling and latent weight (the
@@ -132,6 +135,7 @@ class CompletionResult:
     timings: dict[str, float]  # "total_s", "initialise_s", "optimise_s", "mesh_s"
     # Share of the completed surface (mesh vertices) within 4 mm of an observed point.
     observed_fraction: float = 0.0
+    contradicted_fraction: float = 0.0
 
 
 # Called between LM iterations; raises (DeadlineExceededError / CancelledError) to stop.
