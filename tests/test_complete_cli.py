@@ -29,6 +29,8 @@ CONTRACT_KEYS = {
     "status",
     "term_costs",
     "timings",
+    "observed_fraction",
+    "contradicted_fraction",
 }
 FAST = ["--max-iterations", "3", "--mesh-resolution-m", "0.004"]
 
@@ -59,6 +61,8 @@ def _check_outputs(out) -> dict:
     assert np.cbrt(np.linalg.det(T[:3, :3])) == pytest.approx(result["scale"], rel=1e-6)
     assert len(result["latent"]) == 32
     assert isinstance(result["converged"], bool) and result["time_s"] > 0
+    assert 0.0 <= result["observed_fraction"] <= 1.0
+    assert 0.0 <= result["contradicted_fraction"] <= 1.0
     mesh = trimesh.load(out / "mesh.ply", process=False)
     assert len(mesh.faces) > 0
     # World frame: the mesh sits at the fruit (1 m from the origin), around the fitted centre.
