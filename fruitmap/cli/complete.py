@@ -3,9 +3,9 @@
 Writes DIR/mesh.ply (world frame, metres) and DIR/result.json (design brief Sec. 2): species,
 T_world_object (4x4 row-major Sim(3), rotation block = scale x R), scale, latent, iterations,
 converged, time_s, plus status, status_message, term_costs, cost_history, timings, the observed
-and contradicted fractions, the number of
-points and views, `server` / `device`, and the `parameters` used (`--preset`, overrides, and
-the species' defaults for the rest).
+and contradicted fractions, the number of points and views, `server` / `device`, and the
+`parameters` used (`--preset`, overrides, and the species' defaults for the rest); the keys are
+listed in docs/completer.md.
 """
 
 from __future__ import annotations
