@@ -97,6 +97,18 @@ def test_complete_paper_preset_is_recorded(files, tmp_path):
     assert parameters["latent_weight"] == 0.0005
 
 
+def test_complete_param_overrides_any_api_parameter(files, tmp_path):
+    _, _, seq, _ = files
+    views = ["--views", str(seq), "--instance", "3"]
+    overrides = ["--param", "restart_below_coverage=0", "--param", "max_contradicted_fraction=1"]
+    overrides += ["--param", "use_mask_term=false", "--param", "rotation_hypotheses=1"]
+    assert _complete(files, tmp_path, *views, *overrides) == 0
+    parameters = _check_outputs(tmp_path)["parameters"]
+    assert parameters["restart_below_coverage"] == 0.0
+    assert parameters["max_contradicted_fraction"] == 1.0
+    assert parameters["use_mask_term"] is False and parameters["rotation_hypotheses"] == 1
+
+
 def test_complete_through_a_server_matches_in_process(files, tmp_path):
     from fruitmap.completer.prior_store import PriorStore
     from fruitmap.completer.server import build_completer_server
@@ -126,6 +138,11 @@ def test_complete_through_a_server_matches_in_process(files, tmp_path):
         (["--views", "SEQ", "--instance", "9"], "INSTANCE_NOT_FOUND"),
         (["--views", "/nonexistent/seq", "--instance", "3"], "SEQUENCE_NOT_FOUND"),
         (["--max-iterations", "0"], "BAD_PARAMETER"),
+        (["--param", "no_such_parameter=1"], "BAD_ARG"),
+        (["--param", "max_iterations"], "BAD_ARG"),  # no value
+        (["--param", "max_iterations=many"], "BAD_ARG"),
+        (["--param", "use_mask_term=maybe"], "BAD_ARG"),
+        (["--param", "max_contradicted_fraction=2"], "BAD_PARAMETER"),  # the codec's range
     ],
 )
 def test_complete_user_errors_exit_1_with_reason(files, tmp_path, capsys, extra, reason):

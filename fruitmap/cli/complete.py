@@ -58,8 +58,44 @@ def register(subparsers) -> None:
             action="store_true",
             help=f"switch the {term} term off (ablation)",
         )
+    parser.add_argument(
+        "--param",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="override any completion parameter of the API (repeatable), e.g. "
+        "restart_below_coverage=0 or max_contradicted_fraction=1; range-checked as a gRPC "
+        "request is (docs/api.md)",
+    )
     parser.add_argument("--timeout-s", type=float, default=120.0, help="remote call deadline")
     parser.set_defaults(func=run)
+
+
+def parse_param(text: str) -> tuple[str, float | int | bool]:
+    """`NAME=VALUE` of `--param` as (name, typed value); unknown names and bad values are
+    InvalidArgumentError (BAD_ARG). Ranges are checked later, by the request codec."""
+    from fruitmap.completer.request_codec import OVERRIDABLE_PARAMETERS
+    from fruitmap.errors import InvalidArgumentError
+
+    name, sep, value = text.partition("=")
+    name, value = name.strip(), value.strip()
+    kind = OVERRIDABLE_PARAMETERS.get(name)
+    if not sep or kind is None:
+        raise InvalidArgumentError(
+            f"--param {text!r}: expected NAME=VALUE with NAME one of "
+            f"{', '.join(sorted(OVERRIDABLE_PARAMETERS))}",
+            reason="BAD_ARG",
+        )
+    try:
+        if kind is bool:
+            if value.lower() not in ("true", "false", "1", "0"):
+                raise ValueError(value)
+            return name, value.lower() in ("true", "1")
+        return name, kind(value)
+    except ValueError:
+        raise InvalidArgumentError(
+            f"--param {text!r}: {value!r} is not a {kind.__name__}", reason="BAD_ARG"
+        ) from None
 
 
 def read_points(path: str | Path) -> np.ndarray:
@@ -94,6 +130,9 @@ def _params(args):
     for term in ("surface", "depth", "mask", "latent"):
         if getattr(args, f"no_{term}_term"):
             setattr(params, f"use_{term}_term", False)
+    for text in args.param:  # last, so an explicit --param wins over the flags above
+        name, value = parse_param(text)
+        setattr(params, name, value)
     return params
 
 

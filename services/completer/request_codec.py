@@ -81,6 +81,12 @@ _INT_RANGES = {
     "restart_rotations": (1, 64),
 }
 _BOOL_FIELDS = ("use_surface_term", "use_depth_term", "use_mask_term", "use_latent_term")
+# Every parameter a request may override, with its type (the CLI's `--param NAME=VALUE`).
+OVERRIDABLE_PARAMETERS: dict[str, type] = {
+    **dict.fromkeys(_FLOAT_RANGES, float),
+    **dict.fromkeys(_INT_RANGES, int),
+    **dict.fromkeys(_BOOL_FIELDS, bool),
+}
 
 
 def _invalid(message: str, reason: str, field: str) -> InvalidArgumentError:
