@@ -103,8 +103,18 @@ def test_report_scores_matches_misses_and_false_fruits(tmp_path):
     T_exact, T_far = np.eye(4), np.eye(4)
     T_exact[:3, 3], T_far[:3, 3] = (0.0, 0.0, 1.0), (2.0, 0.0, 1.0)
     records = [
-        FruitRecord(10, "sweet_pepper", "converged", 5, T_exact, 1.0, exact.vertices, exact.faces),
-        FruitRecord(11, "sweet_pepper", "converged", 5, T_far, 1.0, far.vertices, far.faces),
+        FruitRecord(
+            10,
+            "sweet_pepper",
+            "converged",
+            5,
+            T_exact,
+            1.0,
+            exact.vertices,
+            exact.faces,
+            extra={"observed_fraction": 0.62, "contradicted_fraction": 0.03},
+        ),
+        FruitRecord(11, "sweet_pepper", "implausible", 5, T_far, 1.0, far.vertices, far.faces),
     ]
     write_run_results(tmp_path / "run", records)
     report = score_results(read_run_results(tmp_path / "run"), groundtruth)
@@ -119,5 +129,9 @@ def test_report_scores_matches_misses_and_false_fruits(tmp_path):
     assert row["chamfer_mm"] < 0.7  # sampling floor only
     assert row["fscore"] > 0.99
     assert row["rotation_error_deg"] < 1e-6 and row["translation_error_mm"] < 1e-6
+    assert (row["observed_fraction"], row["contradicted_fraction"]) == (0.62, 0.03)
+    assert summary["implausible_fruits"] == 1
     markdown = write_report(report, tmp_path / "eval").read_text()
     assert "1 of 2 true fruits matched (1 missed, 1 false" in markdown
+    assert "1 completions reported implausible" in markdown
+    assert "| 1 | 10 | converged |" in markdown and markdown.rstrip().endswith("| 62 | 3 |")

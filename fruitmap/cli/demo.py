@@ -152,7 +152,8 @@ def run_demo(args) -> int:
     report_md = write_report(report, eval_dir, title=f"fruitmap demo ({args.species})")
     s = report["summary"]
     print(
-        f"\n{s['matched_fruits']}/{s['true_fruits']} fruits completed and matched; "
+        f"\n{s['matched_fruits']}/{s['true_fruits']} fruits completed and matched "
+        f"({s['implausible_fruits']} reported implausible); "
         f"median chamfer {s['median_chamfer_mm'] or float('nan'):.2f} mm, "
         f"F-score@5mm {100 * (s['median_fscore'] or float('nan')):.1f} %, "
         f"E_rot {s['median_rotation_error_deg'] or float('nan'):.1f} deg, "

@@ -48,6 +48,10 @@ def score_results(
         gt_mesh = truth.load_mesh()
         T_pred = np.asarray(entry["T_world_object"], dtype=np.float64)
         row = {"gt_id": truth.id, "pred_id": entry["id"], "status": entry.get("status")}
+        # What the completion itself said about its support (absent in older result folders).
+        for key in ("observed_fraction", "contradicted_fraction"):
+            if entry.get(key) is not None:
+                row[key] = float(entry[key])
         row.update(metrics.shape_metrics(pred_mesh, gt_mesh, rng=rng))
         row["rotation_error_deg"] = metrics.rotation_error_deg(T_pred, truth.T_world_object)
         row["translation_error_mm"] = metrics.translation_error_mm(T_pred, truth.T_world_object)
@@ -58,6 +62,7 @@ def score_results(
         "predicted_fruits": len(entries),
         "completed_fruits": len(completed),
         "matched_fruits": len(pairs),
+        "implausible_fruits": sum(e.get("status") == "implausible" for e in completed),
         "missed_fruits": len(groundtruth.fruits) - len(pairs),
         "false_fruits": len(completed) - len(pairs),
         "match_distance_m": match_distance_m,
@@ -76,7 +81,8 @@ def _markdown(report: dict, title: str) -> str:
         "",
         f"{s['matched_fruits']} of {s['true_fruits']} true fruits matched "
         f"({s['missed_fruits']} missed, {s['false_fruits']} false, "
-        f"match gate {1000 * s['match_distance_m']:.0f} mm).",
+        f"match gate {1000 * s['match_distance_m']:.0f} mm); "
+        f"{s.get('implausible_fruits', 0)} completions reported implausible.",
         "",
         "| metric | median | mean |",
         "| --- | --- | --- |",
@@ -90,14 +96,20 @@ def _markdown(report: dict, title: str) -> str:
         lines.append(f"| {key} | {scale * median:.2f}{unit} | {scale * mean:.2f}{unit} |")
     lines += [
         "",
-        "| true id | pred id | status | chamfer mm | F-score % | E_rot deg | E_tran mm |",
-        "| --- | --- | --- | --- | --- | --- | --- |",
+        "| true id | pred id | status | chamfer mm | F-score % | E_rot deg | E_tran mm "
+        "| observed % | contradicted % |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
+
+    def percent(row, key):
+        return f"{100 * row[key]:.0f}" if key in row else "-"
+
     for row in report["fruits"]:
         lines.append(
             f"| {row['gt_id']} | {row['pred_id']} | {row['status']} | {row['chamfer_mm']:.2f} | "
             f"{100 * row['fscore']:.1f} | {row['rotation_error_deg']:.1f} | "
-            f"{row['translation_error_mm']:.1f} |"
+            f"{row['translation_error_mm']:.1f} | {percent(row, 'observed_fraction')} | "
+            f"{percent(row, 'contradicted_fraction')} |"
         )
     return "\n".join(lines) + "\n"
 
