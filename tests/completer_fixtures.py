@@ -65,6 +65,17 @@ def sphere_view(eye: np.ndarray, size_px: int = 64, focal_px: float = 300.0) -> 
     return ViewObservation(K, T_world_camera, depth.astype(np.float32), hit)
 
 
+BACKGROUND_BEHIND_M = 0.15
+
+
+def with_background(view: ViewObservation) -> ViewObservation:
+    """The sphere view with a wall BACKGROUND_BEHIND_M behind the sphere's centre (not fruit)."""
+    eye = view.T_world_camera[:3, 3]
+    wall_depth = np.linalg.norm(SPHERE_CENTRE - eye) + BACKGROUND_BEHIND_M
+    depth = np.where(view.mask, view.depth_m, wall_depth).astype(np.float32)
+    return ViewObservation(view.K, view.T_world_camera, depth, view.mask)
+
+
 def sphere_input(n_points: int = 300, views: int = 2, **params) -> CompletionInput:
     """The front half of the sphere as points, seen from `views` cameras 0.3 m away."""
     rng = np.random.default_rng(0)

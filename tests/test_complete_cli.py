@@ -100,12 +100,12 @@ def test_complete_paper_preset_is_recorded(files, tmp_path):
 def test_complete_param_overrides_any_api_parameter(files, tmp_path):
     _, _, seq, _ = files
     views = ["--views", str(seq), "--instance", "3"]
-    overrides = ["--param", "restart_below_coverage=0", "--param", "max_contradicted_fraction=1"]
+    overrides = ["--param", "restart_below_coverage=0", "--param", "max_contradicted_excess=1"]
     overrides += ["--param", "use_mask_term=false", "--param", "rotation_hypotheses=1"]
     assert _complete(files, tmp_path, *views, *overrides) == 0
     parameters = _check_outputs(tmp_path)["parameters"]
     assert parameters["restart_below_coverage"] == 0.0
-    assert parameters["max_contradicted_fraction"] == 1.0
+    assert parameters["max_contradicted_excess"] == 1.0
     assert parameters["use_mask_term"] is False and parameters["rotation_hypotheses"] == 1
 
 
@@ -142,7 +142,9 @@ def test_complete_through_a_server_matches_in_process(files, tmp_path):
         (["--param", "max_iterations"], "BAD_ARG"),  # no value
         (["--param", "max_iterations=many"], "BAD_ARG"),
         (["--param", "use_mask_term=maybe"], "BAD_ARG"),
-        (["--param", "max_contradicted_fraction=2"], "BAD_PARAMETER"),  # the codec's range
+        (["--param", "max_contradicted_excess=2"], "BAD_PARAMETER"),  # the codec's range
+        (["--param", "max_iterations=-1"], "BAD_PARAMETER"),  # negative for a uint32 field
+        (["--param", "seed=99999999999"], "BAD_PARAMETER"),  # beyond uint32
     ],
 )
 def test_complete_user_errors_exit_1_with_reason(files, tmp_path, capsys, extra, reason):

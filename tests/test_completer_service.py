@@ -239,7 +239,7 @@ def _coverage_above_one(r):
 
 
 def _negative_contradiction_bound(r):
-    r.parameters.max_contradicted_fraction = -0.1
+    r.parameters.max_contradicted_excess = -0.1
 
 
 def _png_bomb_depth(r):
@@ -304,7 +304,7 @@ BAD_INPUTS = [
     (_far_camera, "OUT_OF_RANGE", "views[1].t_world_camera"),
     (_huge_principal_point, "BAD_INTRINSICS", "views[0].intrinsics"),
     (_coverage_above_one, "BAD_PARAMETER", "parameters.restart_below_coverage"),
-    (_negative_contradiction_bound, "BAD_PARAMETER", "parameters.max_contradicted_fraction"),
+    (_negative_contradiction_bound, "BAD_PARAMETER", "parameters.max_contradicted_excess"),
     (_png_bomb_depth, "IMAGE_TOO_LARGE", "views[0].depth"),
     (_too_many_pixels_in_all, "IMAGE_TOO_LARGE", "views"),
     (_too_many_ray_samples, "BAD_PARAMETER", "parameters"),
@@ -385,6 +385,9 @@ def test_grpc_completion_equals_in_process(served, prior):
     assert response.timings.total_s > 0
     assert remote.observed_fraction == pytest.approx(local.observed_fraction, abs=1e-9)
     assert remote.contradicted_fraction == pytest.approx(local.contradicted_fraction, abs=1e-9)
+    assert remote.points_contradicted_fraction == pytest.approx(
+        local.points_contradicted_fraction, abs=1e-9
+    )
 
     import io
 

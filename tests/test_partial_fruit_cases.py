@@ -101,9 +101,11 @@ def test_given_shapes_replace_the_procedural_ones_in_turn():
         assert np.median(distance_m) < 0.003
     # The caller's meshes are left as they were.
     np.testing.assert_allclose(np.ptp(shapes[0][0].vertices, axis=0), [0.06, 0.06, 0.08], atol=1e-6)
-    # Same visibility targets and poses as the procedural set of the same size.
+    # The same poses as the procedural set of the same size: only the shape differs.
     procedural = partial_fruit_cases("sweet_pepper", 3)
-    assert [c.seed for c in cases] == [c.seed for c in procedural]
+    for given, generated in zip(cases, procedural, strict=True):
+        assert given.seed == generated.seed
+        np.testing.assert_array_equal(given.T_world_object, generated.T_world_object)
 
 
 def test_bench_completer_on_given_meshes_writes_a_table_per_shape(tmp_path, capsys):
@@ -131,7 +133,7 @@ def test_bench_completer_on_given_meshes_writes_a_table_per_shape(tmp_path, caps
     [
         (["--mesh-scale", "0"], "BAD_ARG"),
         (["--mesh-scale", "nan"], "BAD_ARG"),
-        ([], "BAD_MESH_DIR"),
+        ([], "BAD_MESH_DIR"),  # the folder does not exist
     ],
 )
 def test_bench_completer_rejects_bad_mesh_options(tmp_path, capsys, extra, reason):
@@ -142,3 +144,38 @@ def test_bench_completer_rejects_bad_mesh_options(tmp_path, capsys, extra, reaso
     assert main(argv) == 1
     assert f"[{reason}]" in capsys.readouterr().err
     assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize(
+    ("extra", "reason"),
+    [
+        (["--mesh-scale", "0.1"], "BAD_ARG"),  # a 7 mm fruit: too small for the cases' cameras
+        (["--mesh-scale", "10"], "BAD_ARG"),  # 0.7 m across
+        (["--mesh-scale", "0.5", "--no-fruit-meshes"], "BAD_ARG"),  # the scale needs meshes
+    ],
+)
+def test_bench_completer_rejects_a_mesh_scale_that_makes_no_fruit(tmp_path, capsys, extra, reason):
+    from fruitmap.cli.main import main
+
+    meshes = tmp_path / "meshes"
+    meshes.mkdir()
+    _ellipsoid([0.035, 0.033, 0.04]).export(meshes / "round.ply")
+    argv = ["bench", "completer", "--count", "1", "--variants", "full", "--no-grpc"]
+    argv += ["--out", str(tmp_path / "o")]
+    if "--no-fruit-meshes" in extra:
+        extra = [e for e in extra if e != "--no-fruit-meshes"]
+    else:
+        argv += ["--fruit-meshes", str(meshes)]
+    assert main([*argv, *extra]) == 1
+    assert f"[{reason}]" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
+
+
+def test_per_shape_table_follows_the_variant_asked_for():
+    from fruitmap.cli.bench_completer import shape_table
+
+    row = {"species": "s", "shape": "a.ply", "chamfer_mm": 2.0, "fscore": 0.9, "scale": 1.0}
+    row |= {"rotation_error_deg": 3.0, "translation_error_mm": 1.0, "status": "converged"}
+    table = shape_table([{**row, "variant": "no_mask"}], "no_mask")
+    assert "| s | a.ply | 1 | 2.00 | 90.0 | 3.0 | 1.0 | 1.00 | 1 converged |" in table
+    assert "statuses (no_mask)" in table

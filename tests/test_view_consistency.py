@@ -3,26 +3,15 @@
 from __future__ import annotations
 
 import numpy as np
-from completer_fixtures import SPHERE_CENTRE, SPHERE_RADIUS_M, sphere_input
+from completer_fixtures import SPHERE_CENTRE, SPHERE_RADIUS_M, sphere_input, with_background
 
-from fruitmap.completer.types import ViewObservation
 from fruitmap.completer.view_consistency import contradicted_points
 from fruitmap.geometry.camera import back_project
-
-BACKGROUND_BEHIND_M = 0.15
-
-
-def _with_background(view: ViewObservation) -> ViewObservation:
-    """The sphere view with a wall BACKGROUND_BEHIND_M behind the sphere's centre (not fruit)."""
-    eye = view.T_world_camera[:3, 3]
-    wall_depth = np.linalg.norm(SPHERE_CENTRE - eye) + BACKGROUND_BEHIND_M
-    depth = np.where(view.mask, view.depth_m, wall_depth).astype(np.float32)
-    return ViewObservation(view.K, view.T_world_camera, depth, view.mask)
 
 
 def test_fruit_points_stay_and_contradicted_points_go():
     inp = sphere_input(n_points=400, views=2)
-    views = [_with_background(view) for view in inp.views]
+    views = [with_background(view) for view in inp.views]
     fruit = inp.points_world
     assert contradicted_points(fruit, views).mean() < 0.01
 

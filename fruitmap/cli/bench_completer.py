@@ -24,10 +24,14 @@ import platform
 import time
 from datetime import UTC, datetime
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from fruitmap.completer.types import PRESETS
+
+if TYPE_CHECKING:
+    import trimesh
 
 # name -> CompletionParams overrides; the full method, the paper's exact sampling and latent
 # weight, and the paper's Table IV rows.
@@ -41,6 +45,9 @@ VARIANTS: dict[str, dict[str, bool | int | float]] = {
     "no_latent": {"use_latent_term": False},
 }
 GRPC_VARIANT = "full_grpc"
+# Largest extent of a given mesh after --mesh-scale: a fruit the cases' cameras (0.25-0.7 m,
+# 640 x 480, f = 610 px) see as more than a few pixels and less than the whole image.
+MESH_EXTENT_RANGE_M = (0.01, 0.3)
 
 
 def register(subparsers) -> None:
@@ -97,8 +104,9 @@ def register(subparsers) -> None:
     parser.set_defaults(func=run)
 
 
-def _given_shapes(args: argparse.Namespace) -> list | None:
+def _given_shapes(args: argparse.Namespace) -> list[tuple[trimesh.Trimesh, str]] | None:
     """The --fruit-meshes shapes scaled by --mesh-scale, as (mesh, file name) pairs, or None."""
+    from fruitmap.errors import InvalidArgumentError
     from fruitmap.synth.fruits import load_fruit_meshes
 
     if args.fruit_meshes is None:
@@ -106,6 +114,14 @@ def _given_shapes(args: argparse.Namespace) -> list | None:
     shapes = []
     for mesh, path in load_fruit_meshes(args.fruit_meshes):
         mesh.apply_scale(args.mesh_scale)
+        extent_m = float(np.max(mesh.extents))
+        if not MESH_EXTENT_RANGE_M[0] <= extent_m <= MESH_EXTENT_RANGE_M[1]:
+            raise InvalidArgumentError(
+                f"{path} x --mesh-scale {args.mesh_scale:g} is {1000 * extent_m:.0f} mm across; "
+                f"a case needs {1000 * MESH_EXTENT_RANGE_M[0]:.0f}-"
+                f"{1000 * MESH_EXTENT_RANGE_M[1]:.0f} mm (its cameras are 0.25-0.7 m away)",
+                reason="BAD_ARG",
+            )
         shapes.append((mesh, Path(path).name))
     return shapes
 
@@ -145,6 +161,7 @@ def _scores(case, result) -> dict:
         "status": result.status.value,
         "observed_fraction": float(result.observed_fraction),
         "contradicted_fraction": float(result.contradicted_fraction),
+        "points_contradicted_fraction": float(result.points_contradicted_fraction),
     }
 
 
@@ -366,6 +383,8 @@ def run(args: argparse.Namespace) -> int:
         raise InvalidArgumentError(
             f"--mesh-scale {args.mesh_scale} is not in [0.05, 20]", reason="BAD_ARG"
         )
+    if args.mesh_scale != 1.0 and args.fruit_meshes is None:
+        raise InvalidArgumentError("--mesh-scale needs --fruit-meshes", reason="BAD_ARG")
     shapes = _given_shapes(args)
     commit = _git_commit()  # now: the code and priors below are loaded at this commit
     torch.set_num_threads(args.threads)
@@ -456,7 +475,7 @@ def run(args: argparse.Namespace) -> int:
     (out / "completer.json").write_text(json.dumps(document, indent=2) + "\n")
     table = markdown_table(summary, overhead)
     if shapes is not None:
-        table += "\nPer given shape (mean over its cases):\n\n" + shape_table(rows)
+        table += "\nPer given shape (mean over its cases):\n\n" + shape_table(rows, variants[0])
     (out / "completer.md").write_text(table)
     print(table)
     print(f"wrote {out / 'completer.json'} and {out / 'completer.md'}")

@@ -64,7 +64,7 @@ def register(subparsers) -> None:
         default=[],
         metavar="NAME=VALUE",
         help="override any completion parameter of the API (repeatable), e.g. "
-        "restart_below_coverage=0 or max_contradicted_fraction=1; range-checked as a gRPC "
+        "restart_below_coverage=0 or max_contradicted_excess=1; range-checked as a gRPC "
         "request is (docs/api.md)",
     )
     parser.add_argument("--timeout-s", type=float, default=120.0, help="remote call deadline")
@@ -208,6 +208,7 @@ def result_json(result, *, time_s: float, server: str | None, device: str, inp) 
         "timings": {k: float(v) for k, v in result.timings.items()},
         "observed_fraction": float(result.observed_fraction),
         "contradicted_fraction": float(result.contradicted_fraction),
+        "points_contradicted_fraction": float(result.points_contradicted_fraction),
         "points": len(inp.points_world),
         "views": len(inp.views),
         "server": server,

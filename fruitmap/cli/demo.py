@@ -111,6 +111,7 @@ def _complete_all(sequence_dir: Path, run_dir: Path, species: str, device: str) 
                     "status_message": result.status_message,
                     "observed_fraction": result.observed_fraction,
                     "contradicted_fraction": result.contradicted_fraction,
+                    "points_contradicted_fraction": result.points_contradicted_fraction,
                 },
             )
         )

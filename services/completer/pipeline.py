@@ -13,7 +13,7 @@ import time
 import numpy as np
 
 from fruitmap.completer import lm, plausibility
-from fruitmap.completer.coverage import contradicted_fraction, observed_fraction
+from fruitmap.completer.coverage import observed_fraction
 from fruitmap.completer.decoding import evaluate_sdf_values
 from fruitmap.completer.initialisation import (
     at_submap_density,
@@ -35,6 +35,7 @@ from fruitmap.completer.types import (
     CompletionStatus,
     StopCheck,
 )
+from fruitmap.completer.view_agreement import contradicted_fraction
 from fruitmap.completer.view_consistency import contradicted_points
 from fruitmap.errors import FittingError
 from fruitmap.geometry import sim3
@@ -192,7 +193,7 @@ def _complete(
 
     # 1. Initialisation: cleaned points, box-based pose, mean latent, rotation hypotheses.
     bounds = plausibility.bounds_for(info.height_range_m, mean_shape_extent(prior).height_m)
-    guess = _initial_guess(inp, prior, params, bounds, rng)
+    guess, points_contradicted = _initial_guess(inp, prior, params, bounds, rng)
     points = guess.points_world
     if len(points) > params.surface_points:
         points = points[rng.choice(len(points), params.surface_points, replace=False)]
@@ -296,16 +297,20 @@ def _complete(
         restart_s = time.perf_counter() - t_restart
 
     # 5. Plausibility of the kept fit, reported as the status: its pose, and whether the views
-    # rule out much of its surface (a shape the prior could not bend to the fruit).
+    # rule out more of its surface than of its own points (a shape the prior could not bend to
+    # the fruit; pose errors raise both shares alike).
+    t_check = time.perf_counter()
     contradicted = contradicted_fraction(vertices_world, inp.views)
     t_end = time.perf_counter()
     T_world_object = sim3.inverse(fit.state.T_object_world)
     scale, _, _ = sim3.split(T_world_object)
     reasons = plausibility.check(T_world_object, bounds)
-    if contradicted > params.max_contradicted_fraction:
+    if contradicted - points_contradicted > params.max_contradicted_excess:
         reasons.append(
-            f"{100 * contradicted:.0f} % of the completed surface lies where the views saw free "
-            f"space or no fruit (more than {100 * params.max_contradicted_fraction:g} %)"
+            f"the views rule out {100 * contradicted:.0f} % of the completed surface against "
+            f"{100 * points_contradicted:.0f} % of the points (more than "
+            f"{100 * params.max_contradicted_excess:g} points more): the shape does not fit what "
+            "was seen"
         )
     if reasons:
         status = CompletionStatus.IMPLAUSIBLE
@@ -334,31 +339,38 @@ def _complete(
             "total_s": t_end - t_start,
             "initialise_s": t_initialised - t_start,
             "optimise_s": optimise_s,
-            "mesh_s": t_meshed - t_optimised,
+            # The mesh and its check against the views (the restarts' meshes are optimise_s).
+            "mesh_s": t_meshed - t_optimised + t_end - t_check,
             "per_iteration_s": (t_optimised - t_initialised) / max(fit.iterations, 1),
         },
         observed_fraction=coverage,
         contradicted_fraction=contradicted,
+        points_contradicted_fraction=points_contradicted,
     )
 
 
 def _initial_guess(inp: CompletionInput, prior, params: CompletionParams, bounds, rng):
-    """The 3 mm average, the view-consistency clean-up and the box-based initial guess."""
+    """The 3 mm average, the view-consistency clean-up and the box-based initial guess, and the
+    share of the averaged points that the views contradict (view_agreement.py)."""
     cameras = np.array([np.asarray(v.T_world_camera)[:3, 3] for v in inp.views]).reshape(-1, 3)
     points_world = at_submap_density(np.asarray(inp.points_world, dtype=np.float64), rng)
-    if params.view_consistency and inp.views:
+    points_contradicted = 0.0
+    if inp.views:
         contradicted = contradicted_points(points_world, inp.views)
+        points_contradicted = float(np.mean(contradicted))
         # Only a clean-up: if the views contradicted nearly everything (e.g. poses that do not
         # match the points), the points are kept as they are.
-        if np.count_nonzero(~contradicted) >= max(10, len(points_world) // 2):
+        enough_left = np.count_nonzero(~contradicted) >= max(10, len(points_world) // 2)
+        if params.view_consistency and enough_left:
             points_world = points_world[~contradicted]
-    return initial_guess(
+    guess = initial_guess(
         points_world,
         cameras,
         prior,
         cluster_eps_m=params.cluster_eps_m,
         scale_range=bounds.scale_range,
     )
+    return guess, points_contradicted
 
 
 def rotation_start_poses(inp: CompletionInput, prior, count: int) -> list[np.ndarray]:
@@ -367,7 +379,7 @@ def rotation_start_poses(inp: CompletionInput, prior, count: int) -> list[np.nda
     info = species_info(inp.species)
     params = resolved_params(inp.species, inp.params)
     bounds = plausibility.bounds_for(info.height_range_m, mean_shape_extent(prior).height_m)
-    guess = _initial_guess(inp, prior, params, bounds, np.random.default_rng(params.seed))
+    guess, _ = _initial_guess(inp, prior, params, bounds, np.random.default_rng(params.seed))
     starts = _rotation_starts(guess, prior, count, params.hypothesis_tilt_deg)
     return [sim3.inverse(state.T_object_world) for state in starts]
 

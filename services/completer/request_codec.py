@@ -68,7 +68,7 @@ _FLOAT_RANGES = {
     "damping": (0.0, 1e6, True),
     "relative_decrease_tolerance": (0.0, 0.5, True),
     "restart_below_coverage": (0.0, 1.0, True),
-    "max_contradicted_fraction": (0.0, 1.0, True),
+    "max_contradicted_excess": (0.0, 1.0, True),
 }
 _INT_RANGES = {
     "max_iterations": (1, 1000),
@@ -327,7 +327,14 @@ def params_to_proto(params: CompletionParams) -> completer_pb2.CompletionParamet
     for name in (*_FLOAT_RANGES, *_INT_RANGES, *_BOOL_FIELDS):
         value = getattr(params, name)
         if value is not None and value != getattr(defaults, name):
-            setattr(message, name, value)
+            try:
+                setattr(message, name, value)
+            except (ValueError, TypeError):  # e.g. a negative value for a uint32 field
+                raise _invalid(
+                    f"parameters.{name}: {value!r} cannot be sent",
+                    "BAD_PARAMETER",
+                    f"parameters.{name}",
+                ) from None
     return message
 
 
@@ -383,6 +390,7 @@ def response_from_result(
         ),
         observed_fraction=float(result.observed_fraction),
         contradicted_fraction=float(result.contradicted_fraction),
+        points_contradicted_fraction=float(result.points_contradicted_fraction),
     )
 
 
@@ -410,4 +418,5 @@ def result_from_response(response: completer_pb2.CompleteResponse) -> Completion
         },
         observed_fraction=response.observed_fraction,
         contradicted_fraction=response.contradicted_fraction,
+        points_contradicted_fraction=response.points_contradicted_fraction,
     )

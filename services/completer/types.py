@@ -86,9 +86,10 @@ class CompletionParams:
     # for sweet pepper).
     restart_below_coverage: float | None = None
     restart_rotations: int = 5
-    # A result is reported IMPLAUSIBLE when more than this share of its mesh vertices lies where
-    # the views saw free space or saw no fruit (coverage.contradicted_fraction; 1 = never).
-    max_contradicted_fraction: float = 0.2
+    # A result is reported IMPLAUSIBLE when the share of its mesh that the views contradict
+    # exceeds the share of its own points they contradict by more than this
+    # (view_agreement.py; 1 = never).
+    max_contradicted_excess: float = 0.15
 
 
 # Named sets of overrides. "paper": the paper's Sec. IV sampling and latent weight (the
@@ -134,8 +135,9 @@ class CompletionResult:
     cost_history: list[float]
     timings: dict[str, float]  # "total_s", "initialise_s", "optimise_s", "mesh_s"
     # Share of the completed surface (mesh vertices) within 4 mm of an observed point.
-    observed_fraction: float = 0.0
-    contradicted_fraction: float = 0.0
+    observed_fraction: float = 0.0  # share of the mesh within 4 mm of a point (coverage.py)
+    contradicted_fraction: float = 0.0  # share of the mesh the views contradict
+    points_contradicted_fraction: float = 0.0  # share of the points they contradict
 
 
 # Called between LM iterations; raises (DeadlineExceededError / CancelledError) to stop.

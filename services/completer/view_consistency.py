@@ -47,6 +47,8 @@ def contradicted_points(
 
     for view in views:
         depth = np.asarray(view.depth_m, dtype=np.float64)
+        if depth.size == 0:
+            continue  # an empty crop sees nothing (and OpenCV's filters refuse it)
         measured = depth > 0.0
         # Window extremes of the measured depth (no measurement: neutral for each test).
         nearest = window_min(np.where(measured, depth, np.inf))
