@@ -1,0 +1,100 @@
+"""Does the "mesh the views rule out" check survive camera pose errors? The study behind its rule.
+
+Usage: .venv/bin/python scripts/completer_camera_error_study.py --species strawberry
+       [--count 20] [--errors-mm 0,3,5,10] [--fruit-meshes DIR [--mesh-scale 0.5]]
+
+For every `fruitmap bench completer` case (or, with --fruit-meshes, the cases around those
+meshes, as `bench completer --fruit-meshes` builds them): each view's camera is moved by the
+given distance in a seeded random direction, the points are fused again with the moved poses
+(as a mapper using those poses would), and the fruit is completed (wire-format input, default
+parameters). Per error, prints the median and largest contradicted fraction of the meshes and
+of the points, the largest excess (mesh minus points), the mean chamfer, and how many fits each
+rule flags: "mesh > 0.2" (the first rule) and "mesh - points > 0.15" (the default), with the
+chamfers of the flagged fits.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+
+
+def _with_camera_error(case, error_m: float):
+    import numpy as np
+
+    from fruitmap.completer.request_codec import input_from_request, request_from_input
+    from fruitmap.completer.types import ViewObservation
+    from fruitmap.geometry.camera import back_project
+    from fruitmap.geometry.voxel_average import voxel_downsample
+    from fruitmap.map_resolution import FRUIT_VOXEL_M
+
+    rng = np.random.default_rng(case.seed)
+    views = []
+    for view in case.inp.views:
+        T_world_camera = np.array(view.T_world_camera, dtype=np.float64)
+        step = rng.normal(size=3)
+        T_world_camera[:3, 3] += error_m * step / np.linalg.norm(step)
+        views.append(ViewObservation(view.K, T_world_camera, view.depth_m, view.mask))
+    seen = [back_project(v.K, v.T_world_camera, v.depth_m, v.mask) for v in views]
+    points = voxel_downsample(np.vstack(seen), FRUIT_VOXEL_M)
+    moved = dataclasses.replace(case.inp, views=views, points_world=points)
+    return input_from_request(request_from_input(moved))
+
+
+def main() -> None:
+    import numpy as np
+    import torch
+
+    from fruitmap.completer.pipeline import complete
+    from fruitmap.evaluation.metrics import shape_metrics
+    from fruitmap.evaluation.partial_fruit_cases import partial_fruit_cases
+    from fruitmap.priors.prior import load_prior
+    from fruitmap.synth.fruits import load_fruit_meshes
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--species", default="strawberry")
+    parser.add_argument("--count", type=int, default=20)
+    parser.add_argument("--errors-mm", default="0,3,5,10")
+    parser.add_argument("--fruit-meshes")
+    parser.add_argument("--mesh-scale", type=float, default=1.0)
+    parser.add_argument("--threads", type=int, default=2)
+    args = parser.parse_args()
+    torch.set_num_threads(args.threads)
+
+    shapes = None
+    if args.fruit_meshes:
+        shapes = []
+        for mesh, path in load_fruit_meshes(args.fruit_meshes):
+            mesh.apply_scale(args.mesh_scale)
+            shapes.append((mesh, path))
+    prior = load_prior(args.species)
+    cases = partial_fruit_cases(args.species, args.count, 0, shapes)
+    print(
+        "| error mm | mesh median / max | points median / max | excess max | chamfer mm "
+        "| flagged by mesh > 0.2 | flagged by excess > 0.15 |"
+    )
+    print("|---|---|---|---|---|---|---|")
+    for error_mm in (float(e) for e in args.errors_mm.split(",")):
+        mesh, points, chamfer = [], [], []
+        for case in cases:
+            result = complete(_with_camera_error(case, error_mm / 1000.0), prior)
+            shape = shape_metrics((result.vertices_world, result.faces), case.mesh_world)
+            mesh.append(result.contradicted_fraction)
+            points.append(result.points_contradicted_fraction)
+            chamfer.append(shape["chamfer_mm"])
+        mesh, points, chamfer = np.array(mesh), np.array(points), np.array(chamfer)
+        first, default = mesh > 0.2, mesh - points > 0.15
+
+        def flagged(rule):
+            return f"{rule.sum()}/{len(rule)} {np.round(chamfer[rule], 1).tolist()}"
+
+        print(
+            f"| {error_mm:g} | {np.median(mesh):.3f} / {mesh.max():.3f} "
+            f"| {np.median(points):.3f} / {points.max():.3f} | {np.max(mesh - points):.3f} "
+            f"| {chamfer.mean():.2f} | {flagged(first)} | {flagged(default)} |",
+            flush=True,
+        )
+
+
+if __name__ == "__main__":
+    main()
