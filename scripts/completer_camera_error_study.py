@@ -85,7 +85,7 @@ def main() -> None:
         mesh, points, chamfer = np.array(mesh), np.array(points), np.array(chamfer)
         first, default = mesh > 0.2, mesh - points > 0.15
 
-        def flagged(rule):
+        def flagged(rule, chamfer=chamfer):
             return f"{rule.sum()}/{len(rule)} {np.round(chamfer[rule], 1).tolist()}"
 
         print(
