@@ -2,7 +2,8 @@
 
 fruits.json is a list with, per fruit: id, species, T_world_object (4x4 row-major Sim(3),
 rotation block = scale x R), scale, mesh (path relative to the folder), status, observations;
-we add latent, iterations, converged, time_s and status_message. Meshes are in the world frame.
+we add latent, iterations, converged, time_s, status_message and the observed and contradicted
+fractions (`fruitmap demo`). Meshes are in the world frame.
 """
 
 from __future__ import annotations

@@ -133,5 +133,5 @@ def test_report_scores_matches_misses_and_false_fruits(tmp_path):
     assert summary["implausible_fruits"] == 1
     markdown = write_report(report, tmp_path / "eval").read_text()
     assert "1 of 2 true fruits matched (1 missed, 1 false" in markdown
-    assert "1 completions reported implausible" in markdown
+    assert "completions reported implausible: 1 of 2." in markdown
     assert "| 1 | 10 | converged |" in markdown and markdown.rstrip().endswith("| 62 | 3 |")

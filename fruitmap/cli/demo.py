@@ -130,9 +130,10 @@ def run_demo(args) -> int:
     out = Path(args.out)
     sequence_dir, run_dir, eval_dir = out / "sequence", out / "run", out / "eval"
     start = time.perf_counter()
-    shapes = f" (shapes from {args.fruit_meshes})" if args.fruit_meshes else ""
+    shapes_note = f" (shapes from {args.fruit_meshes})" if args.fruit_meshes else ""
     print(
-        f"1/3 synth: {args.frames} frames of a {args.species} row with {args.fruits} fruits{shapes}"
+        f"1/3 synth: {args.frames} frames of a {args.species} row with {args.fruits} fruits"
+        + shapes_note
     )
     generate_sequence(
         SynthConfig(
@@ -154,7 +155,7 @@ def run_demo(args) -> int:
     s = report["summary"]
     print(
         f"\n{s['matched_fruits']}/{s['true_fruits']} fruits completed and matched "
-        f"({s['implausible_fruits']} reported implausible); "
+        f"({s['implausible_fruits']} of the completions reported implausible); "
         f"median chamfer {s['median_chamfer_mm'] or float('nan'):.2f} mm, "
         f"F-score@5mm {100 * (s['median_fscore'] or float('nan')):.1f} %, "
         f"E_rot {s['median_rotation_error_deg'] or float('nan'):.1f} deg, "

@@ -82,7 +82,8 @@ def _markdown(report: dict, title: str) -> str:
         f"{s['matched_fruits']} of {s['true_fruits']} true fruits matched "
         f"({s['missed_fruits']} missed, {s['false_fruits']} false, "
         f"match gate {1000 * s['match_distance_m']:.0f} mm); "
-        f"{s.get('implausible_fruits', 0)} completions reported implausible.",
+        f"completions reported implausible: {s.get('implausible_fruits', 0)} of "
+        f"{s['completed_fruits']}.",
         "",
         "| metric | median | mean |",
         "| --- | --- | --- |",
