@@ -16,29 +16,6 @@ chamfers of the flagged fits.
 from __future__ import annotations
 
 import argparse
-import dataclasses
-
-
-def _with_camera_error(case, error_m: float):
-    import numpy as np
-
-    from fruitmap.completer.request_codec import input_from_request, request_from_input
-    from fruitmap.completer.types import ViewObservation
-    from fruitmap.geometry.camera import back_project
-    from fruitmap.geometry.voxel_average import voxel_downsample
-    from fruitmap.map_resolution import FRUIT_VOXEL_M
-
-    rng = np.random.default_rng(case.seed)
-    views = []
-    for view in case.inp.views:
-        T_world_camera = np.array(view.T_world_camera, dtype=np.float64)
-        step = rng.normal(size=3)
-        T_world_camera[:3, 3] += error_m * step / np.linalg.norm(step)
-        views.append(ViewObservation(view.K, T_world_camera, view.depth_m, view.mask))
-    seen = [back_project(v.K, v.T_world_camera, v.depth_m, v.mask) for v in views]
-    points = voxel_downsample(np.vstack(seen), FRUIT_VOXEL_M)
-    moved = dataclasses.replace(case.inp, views=views, points_world=points)
-    return input_from_request(request_from_input(moved))
 
 
 def main() -> None:
@@ -46,6 +23,8 @@ def main() -> None:
     import torch
 
     from fruitmap.completer.pipeline import complete
+    from fruitmap.completer.request_codec import input_from_request, request_from_input
+    from fruitmap.evaluation.camera_error import with_camera_error
     from fruitmap.evaluation.metrics import shape_metrics
     from fruitmap.evaluation.partial_fruit_cases import partial_fruit_cases
     from fruitmap.priors.prior import load_prior
@@ -77,7 +56,8 @@ def main() -> None:
     for error_mm in (float(e) for e in args.errors_mm.split(",")):
         mesh, points, chamfer = [], [], []
         for case in cases:
-            result = complete(_with_camera_error(case, error_mm / 1000.0), prior)
+            moved = with_camera_error(case.inp, error_mm / 1000.0, case.seed)
+            result = complete(input_from_request(request_from_input(moved)), prior)
             shape = shape_metrics((result.vertices_world, result.faces), case.mesh_world)
             mesh.append(result.contradicted_fraction)
             points.append(result.points_contradicted_fraction)

@@ -22,11 +22,10 @@ from fruitmap.completer.request_codec import (
     response_from_result,
     result_from_response,
 )
-from fruitmap.completer.types import CompletionParams, CompletionStatus, ViewObservation
+from fruitmap.completer.types import CompletionParams, CompletionStatus
 from fruitmap.completer.view_agreement import contradicted_fraction
+from fruitmap.evaluation.camera_error import with_camera_error
 from fruitmap.evaluation.partial_fruit_cases import make_case
-from fruitmap.geometry.camera import back_project
-from fruitmap.geometry.voxel_average import voxel_downsample
 from fruitmap.priors.prior import load_prior
 
 REASON = "the shape does not fit what was seen"
@@ -82,28 +81,13 @@ def test_a_shape_the_prior_cannot_fit_is_reported_implausible(capsule_case):
     assert returned.status is CompletionStatus.IMPLAUSIBLE
 
 
-def _with_camera_error(case, error_m: float):
-    """The case as a robot whose camera poses are each `error_m` off would see it: the views'
-    poses moved, and the points fused with those poses (as a mapper would)."""
-    rng = np.random.default_rng(case.seed)
-    views = []
-    for view in case.inp.views:
-        T_world_camera = np.array(view.T_world_camera, dtype=np.float64)
-        step = rng.normal(size=3)
-        T_world_camera[:3, 3] += error_m * step / np.linalg.norm(step)
-        views.append(ViewObservation(view.K, T_world_camera, view.depth_m, view.mask))
-    seen = [back_project(v.K, v.T_world_camera, v.depth_m, v.mask) for v in views]
-    points = voxel_downsample(np.vstack(seen), 0.003)
-    return _wire(dataclasses.replace(case.inp, views=views, points_world=points))
-
-
 def test_camera_pose_errors_raise_both_shares_and_do_not_flag_a_good_fit():
     # Strawberry 5 of a 12-case set: with 5 mm camera errors its mesh's contradicted fraction
     # alone (0.34) would exceed 0.2, but its points' share rises as much (0.31; docs/completer.md).
     case = make_case("strawberry", 5, 12)
     prior = load_prior("strawberry")
     exact = complete(_wire(case.inp), prior)
-    drifted = complete(_with_camera_error(case, 0.005), prior)
+    drifted = complete(_wire(with_camera_error(case.inp, 0.005, case.seed)), prior)
     assert exact.points_contradicted_fraction < 0.05
     assert drifted.points_contradicted_fraction > 0.15
     assert drifted.contradicted_fraction > exact.contradicted_fraction + 0.1
