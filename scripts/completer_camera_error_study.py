@@ -26,9 +26,8 @@ def main() -> None:
     from fruitmap.completer.request_codec import input_from_request, request_from_input
     from fruitmap.evaluation.camera_error import with_camera_error
     from fruitmap.evaluation.metrics import shape_metrics
-    from fruitmap.evaluation.partial_fruit_cases import partial_fruit_cases
+    from fruitmap.evaluation.partial_fruit_cases import given_shapes, partial_fruit_cases
     from fruitmap.priors.prior import load_prior
-    from fruitmap.synth.fruits import load_fruit_meshes
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--species", default="strawberry")
@@ -40,12 +39,7 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
 
-    shapes = None
-    if args.fruit_meshes:
-        shapes = []
-        for mesh, path in load_fruit_meshes(args.fruit_meshes):
-            mesh.apply_scale(args.mesh_scale)
-            shapes.append((mesh, path))
+    shapes = given_shapes(args.fruit_meshes, args.mesh_scale) if args.fruit_meshes else None
     prior = load_prior(args.species)
     cases = partial_fruit_cases(args.species, args.count, 0, shapes)
     print(

@@ -24,14 +24,10 @@ import platform
 import time
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from fruitmap.completer.types import PRESETS
-
-if TYPE_CHECKING:
-    import trimesh
 
 # name -> CompletionParams overrides; the full method, the paper's exact sampling and latent
 # weight, and the paper's Table IV rows.
@@ -45,9 +41,6 @@ VARIANTS: dict[str, dict[str, bool | int | float]] = {
     "no_latent": {"use_latent_term": False},
 }
 GRPC_VARIANT = "full_grpc"
-# Largest extent of a given mesh after --mesh-scale: a fruit the cases' cameras (0.25-0.7 m,
-# 640 x 480, f = 610 px) see as more than a few pixels and less than the whole image.
-MESH_EXTENT_RANGE_M = (0.01, 0.3)
 
 
 def register(subparsers) -> None:
@@ -102,28 +95,6 @@ def register(subparsers) -> None:
     )
     parser.add_argument("--out", default="out/bench/completer", help="output folder")
     parser.set_defaults(func=run)
-
-
-def _given_shapes(args: argparse.Namespace) -> list[tuple[trimesh.Trimesh, str]] | None:
-    """The --fruit-meshes shapes scaled by --mesh-scale, as (mesh, file name) pairs, or None."""
-    from fruitmap.errors import InvalidArgumentError
-    from fruitmap.synth.fruits import load_fruit_meshes
-
-    if args.fruit_meshes is None:
-        return None
-    shapes = []
-    for mesh, path in load_fruit_meshes(args.fruit_meshes):
-        mesh.apply_scale(args.mesh_scale)
-        extent_m = float(np.max(mesh.extents))
-        if not MESH_EXTENT_RANGE_M[0] <= extent_m <= MESH_EXTENT_RANGE_M[1]:
-            raise InvalidArgumentError(
-                f"{path} x --mesh-scale {args.mesh_scale:g} is {1000 * extent_m:.0f} mm across; "
-                f"a case needs {1000 * MESH_EXTENT_RANGE_M[0]:.0f}-"
-                f"{1000 * MESH_EXTENT_RANGE_M[1]:.0f} mm (its cameras are 0.25-0.7 m away)",
-                reason="BAD_ARG",
-            )
-        shapes.append((mesh, Path(path).name))
-    return shapes
 
 
 def _priors(species: list[str], files: list[str], device: str) -> dict:
@@ -368,7 +339,7 @@ def run(args: argparse.Namespace) -> int:
     from fruitmap.completer.pipeline import complete
     from fruitmap.completer.request_codec import input_from_request, request_from_input
     from fruitmap.errors import InvalidArgumentError
-    from fruitmap.evaluation.partial_fruit_cases import partial_fruit_cases
+    from fruitmap.evaluation.partial_fruit_cases import given_shapes, partial_fruit_cases
 
     species = args.species or ["sweet_pepper", "strawberry"]
     variants = [v.strip() for v in args.variants.split(",") if v.strip()]
@@ -385,7 +356,9 @@ def run(args: argparse.Namespace) -> int:
         )
     if args.mesh_scale != 1.0 and args.fruit_meshes is None:
         raise InvalidArgumentError("--mesh-scale needs --fruit-meshes", reason="BAD_ARG")
-    shapes = _given_shapes(args)
+    shapes = None
+    if args.fruit_meshes is not None:
+        shapes = given_shapes(args.fruit_meshes, args.mesh_scale)
     commit = _git_commit()  # now: the code and priors below are loaded at this commit
     torch.set_num_threads(args.threads)
     priors = _priors(species, args.prior, args.device)

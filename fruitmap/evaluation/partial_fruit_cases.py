@@ -43,6 +43,9 @@ SEED_OFFSET = 50_000
 CAMERA_DISTANCE_M = {"sweet_pepper": (0.40, 0.70), "strawberry": (0.25, 0.45)}
 VISIBILITY_RANGE = (0.30, 0.90)
 _FRUIT = 0  # geometry id of the fruit in the ray-casting scene
+# Largest extent of a given shape: a fruit these cameras (0.25-0.7 m away, 640 x 480,
+# f = 610 px) see as more than a few pixels and less than the whole image.
+GIVEN_SHAPE_EXTENT_RANGE_M = (0.01, 0.3)
 # The synthetic sequences' D435 model, with its near limit at 0.2 m: the brief's strawberry
 # camera comes as close as 0.25 m (a D405-like close-range camera).
 SENSOR = dataclasses.replace(D435, min_depth_m=0.2)
@@ -249,6 +252,30 @@ def make_case(
         visibility=visibility,
         shape_source=shape_source,
     )
+
+
+def given_shapes(folder, scale: float = 1.0) -> list[tuple[trimesh.Trimesh, str]]:
+    """The object-frame meshes of `folder` (fruitmap.synth.fruits.load_fruit_meshes) scaled by
+    `scale`, as (mesh, file name) pairs for `partial_fruit_cases(shapes=...)`; a scaled mesh
+    outside GIVEN_SHAPE_EXTENT_RANGE_M is InvalidArgumentError (BAD_ARG)."""
+    from pathlib import Path
+
+    from fruitmap.errors import InvalidArgumentError
+    from fruitmap.synth.fruits import load_fruit_meshes
+
+    low, high = GIVEN_SHAPE_EXTENT_RANGE_M
+    shapes = []
+    for mesh, path in load_fruit_meshes(folder):
+        mesh.apply_scale(scale)
+        extent_m = float(np.max(mesh.extents))
+        if not low <= extent_m <= high:
+            raise InvalidArgumentError(
+                f"{path} x --mesh-scale {scale:g} is {1000 * extent_m:.0f} mm across; a case "
+                f"needs {1000 * low:.0f}-{1000 * high:.0f} mm (its cameras are 0.25-0.7 m away)",
+                reason="BAD_ARG",
+            )
+        shapes.append((mesh, Path(path).name))
+    return shapes
 
 
 def partial_fruit_cases(

@@ -248,6 +248,7 @@ def _complete(
         relative_decrease_tolerance=params.relative_decrease_tolerance,
     )
     fit = lm.solve(problem, state, settings, stop_check)
+    # 3. An implausible fit from a tilted hypothesis is refitted once from the hanging pose.
     retry_note = ""
     upright = FitState(sim3.inverse(guess.T_world_object), guess.latent.copy())
     first_reasons = plausibility.check(sim3.inverse(fit.state.T_object_world), bounds)
@@ -268,12 +269,12 @@ def _complete(
     if stop_check is not None:
         stop_check()  # the mesh costs about one more iteration: not for a request already gone
 
-    # 3. The mesh in the world frame, and how much of it the points cover.
+    # 4. The mesh in the world frame, and how much of it the points cover.
     vertices_world, faces = _world_mesh(decoder, fit.state, prior, resolution)
     coverage = observed_fraction(vertices_world, guess.points_world)
     t_meshed = time.perf_counter()
 
-    # 4. A mostly unseen fruit: refit from several rotations, keep the lowest-cost plausible
+    # 5. A mostly unseen fruit: refit from several rotations, keep the lowest-cost plausible
     # fit (docs/completer.md, "Restarts of mostly unseen fruits"). Not for a given start pose.
     restart_s, restart_note = 0.0, ""
     if start is None and params.restart_rotations > 0 and coverage < params.restart_below_coverage:
@@ -296,7 +297,7 @@ def _complete(
             coverage = observed_fraction(vertices_world, guess.points_world)
         restart_s = time.perf_counter() - t_restart
 
-    # 5. Plausibility of the kept fit, reported as the status: its pose, and whether the views
+    # 6. Plausibility of the kept fit, reported as the status: its pose, and whether the views
     # rule out more of its surface than of its own points (a shape the prior could not bend to
     # the fruit; pose errors raise both shares alike).
     t_check = time.perf_counter()

@@ -8,7 +8,8 @@ it but not as fruit; occluded points and points outside the view's crop get no v
 - points contradicted fraction: the share of the submap's points (at submap density, before the
   clean-up) that the views contradict. The points are where the views saw the fruit, so this is
   how far the views disagree with each other: leaf pixels in dilated masks with exact camera
-  poses (at most 0.07 on the benchmark), much more when poses are off (0.2-0.4 at 5 mm).
+  poses (at most 0.16 on the three benchmark sets), much more when poses are off (medians
+  0.15-0.30 with every camera 5 mm off, scripts/completer_camera_error_study.py).
 - contradicted fraction: the same share of the completed mesh's vertices.
 
 A mesh the prior could not bend to the fruit (a shape outside its species) spills into space
