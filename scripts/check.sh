@@ -22,3 +22,14 @@ done
 
 echo "== pytest"
 .venv/bin/python -m pytest "$@"
+
+# The tests marked `numeric` once more on another numeric path: ATen's kernels without
+# vectorisation, MKL's and OpenBLAS's kernels of another CPU, 2 torch threads. Each changes the
+# fits' floating-point results here as another machine's CPU would, so a test that hinges on
+# one machine's rounding fails here rather than on someone else's machine
+# (docs/decisions/001-portable-tests.md). Skipped when pytest was given arguments.
+if [ $# -eq 0 ]; then
+  echo "== pytest -m numeric, on another numeric path"
+  ATEN_CPU_CAPABILITY=default MKL_CBWR=COMPATIBLE OPENBLAS_CORETYPE=Haswell \
+    FRUITMAP_TEST_TORCH_THREADS=2 .venv/bin/python -m pytest -m numeric -q
+fi

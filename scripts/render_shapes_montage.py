@@ -76,7 +76,7 @@ def render_scans(scans: Path, out: Path) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--scans", type=Path, default=ROOT.parent / "shared" / "data" / "scans")
+    parser.add_argument("--scans", type=Path, default=ROOT / "data" / "scans")
     parser.add_argument("--out", type=Path, default=ROOT / "docs" / "images")
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)

@@ -1,7 +1,10 @@
 """Shared by the completer service, CLI and crop tests: a tiny trained prior and a test fruit.
 
 The prior is a real DeepSDF prior, only small (3 procedural strawberries, a 2 x 32 decoder,
-a few epochs) so that it trains in seconds; the tests check the service, not the accuracy.
+150 epochs) so that it trains in under a second; the tests check the service, not the accuracy.
+At 30 epochs 4 of 10 training seeds gave an empty mean shape (and every completion a
+FittingError), so another machine's rounding could have broken the suite; at 150 epochs 10 of 10
+seeds give a mean shape 23-28 mm tall (docs/decisions/001-portable-tests.md).
 The test fruit is a 2 cm sphere seen by two analytic pinhole views, so no renderer is needed.
 """
 
@@ -29,12 +32,13 @@ def train_tiny_prior(path: Path):
 
     meshes = [generate_fruit(SPECIES, seed) for seed in range(3)]
     config = TrainingConfig(
-        epochs=30,
+        epochs=150,
         near_surface_samples=3000,
         uniform_samples=1000,
         points_per_shape=1024,
         shapes_per_batch=3,
         code_regularisation_ramp_epochs=5,
+        seed=int(__import__("os").environ.get("TINY_SEED", "0")),
     )
     prior = train_prior(
         SPECIES,

@@ -18,6 +18,9 @@ from completer_fixtures import (
 from fruitmap.cli.main import main
 from fruitmap.species import species_info
 
+# Outcomes rest on floating-point fits, training or fusion: run again on another numeric path.
+pytestmark = pytest.mark.numeric
+
 CONTRACT_KEYS = {
     "species",
     "T_world_object",

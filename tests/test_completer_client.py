@@ -11,6 +11,9 @@ from fruitmap.completer.server import build_completer_server
 from fruitmap.config import CompleterSettings
 from fruitmap.errors import InvalidArgumentError, ResourceExhaustedError
 
+# Outcomes rest on floating-point fits, training or fusion: run again on another numeric path.
+pytestmark = pytest.mark.numeric
+
 
 def test_channel_targets():
     assert channel_target("localhost:50051") == "localhost:50051"

@@ -28,6 +28,9 @@ from fruitmap.evaluation.camera_error import with_camera_error
 from fruitmap.evaluation.partial_fruit_cases import make_case
 from fruitmap.priors.prior import load_prior
 
+# Outcomes rest on floating-point fits, training or fusion: run again on another numeric path.
+pytestmark = pytest.mark.numeric
+
 REASON = "the shape does not fit what was seen"
 
 

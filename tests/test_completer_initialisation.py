@@ -16,6 +16,9 @@ from fruitmap.completer.initialisation import (
 from fruitmap.errors import FittingError
 from fruitmap.priors.prior import load_prior
 
+# Outcomes rest on floating-point fits, training or fusion: run again on another numeric path.
+pytestmark = pytest.mark.numeric
+
 
 def _hemisphere(rng: np.random.Generator, centre, radius: float, n: int) -> np.ndarray:
     """Points on the half of a sphere that faces -y (a camera in the aisle at y < 0)."""

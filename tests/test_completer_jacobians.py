@@ -14,6 +14,9 @@ from fruitmap.completer.residual_block import FitState
 from fruitmap.completer.residuals_surface import SurfaceBlock
 from fruitmap.geometry import sim3, so3
 
+# Outcomes rest on floating-point fits, training or fusion: run again on another numeric path.
+pytestmark = pytest.mark.numeric
+
 LATENT = 8
 
 

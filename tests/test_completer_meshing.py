@@ -11,6 +11,9 @@ from fruitmap.priors.meshing import mesh_from_latent
 from fruitmap.priors.prior import load_prior
 from fruitmap.species import species_info
 
+# Outcomes rest on floating-point fits, training or fusion: run again on another numeric path.
+pytestmark = pytest.mark.numeric
+
 
 @pytest.mark.parametrize("species", ["sweet_pepper", "strawberry"])
 @pytest.mark.parametrize("fine", [False, True], ids=["R/20", "species_default"])

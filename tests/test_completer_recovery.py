@@ -31,6 +31,9 @@ from fruitmap.geometry import sim3, so3
 from fruitmap.geometry.camera import back_project, pixel_directions
 from fruitmap.priors.prior import load_prior
 
+# Outcomes rest on floating-point fits, training or fusion: run again on another numeric path.
+pytestmark = pytest.mark.numeric
+
 WIDTH, HEIGHT, FOCAL = 320, 240, 380.0
 
 
@@ -100,10 +103,12 @@ def _params(**changes) -> CompletionParams:
 def test_recovers_known_shape_and_pose_from_clean_views(prior, scene) -> None:
     T_world_object, mesh_world, points, views = scene
     result = complete(CompletionInput("sweet_pepper", points, views, _params()), prior)
+    # Over fit seeds 0-9 (studies/completion_test_margins.py's method): 4-13 of 50 iterations,
+    # 0.1-2.8 deg, 0.4-2.0 mm, scale 0.95-0.97 of the truth, chamfer 1.45-1.73 mm, F-score 1.0.
+    # The bounds leave room for what another machine's rounding can change.
     assert result.status is CompletionStatus.CONVERGED, result.status_message
-    # Measured (2-core CPU): 0.6 deg, 0.24 mm, chamfer 1.63 mm (4 mm mesh), F 1.0, scale 0.99.
-    assert metrics.rotation_error_deg(result.T_world_object, T_world_object) < 4.0
-    assert metrics.translation_error_mm(result.T_world_object, T_world_object) < 2.0
+    assert metrics.rotation_error_deg(result.T_world_object, T_world_object) < 5.0
+    assert metrics.translation_error_mm(result.T_world_object, T_world_object) < 3.5
     assert abs(result.scale / 1.05 - 1.0) < 0.1
     shape = metrics.shape_metrics((result.vertices_world, result.faces), mesh_world, n_points=4000)
     assert shape["chamfer_mm"] < 2.5
@@ -188,4 +193,4 @@ def test_implausible_fit_is_refitted_from_upright(prior, scene, monkeypatch) -> 
     result = complete(CompletionInput("sweet_pepper", points, views, _params()), prior)
     assert "refitted from upright after an implausible fit" in result.status_message
     assert result.status is CompletionStatus.CONVERGED, result.status_message
-    assert metrics.rotation_error_deg(result.T_world_object, T_world_object) < 4.0
+    assert metrics.rotation_error_deg(result.T_world_object, T_world_object) < 5.0  # 0.3-3.1

@@ -28,6 +28,9 @@ from fruitmap.errors import FruitmapError
 from fruitmap.rpc import arrays
 from fruitmap.v1 import common_pb2, completer_pb2, completer_pb2_grpc
 
+# Outcomes rest on floating-point fits, training or fusion: run again on another numeric path.
+pytestmark = pytest.mark.numeric
+
 EXTREME_FLOATS = [0.0, -1.0, 1e-300, 1e300, float("nan"), float("inf"), -float("inf"), 3.0, 2e6]
 EXTREME_INTS = [0, 1, 2, 3, 7, -1, 100_000, 2**31, 2**62, -(2**62)]
 

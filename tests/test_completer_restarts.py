@@ -1,24 +1,35 @@
-"""Observed fraction, and the restarts of a mostly unseen strawberry from several rotations.
+"""Observed fraction, and the restarts of a mostly unseen fruit from several rotations.
 
-Strawberry 2000 of the third benchmark set is 33 % visible: its first fit ends with the fruit
-lying on its side (79 deg off, flagged implausible); refitted from five rotations, the
-lowest-cost plausible fit is within a few degrees of the truth.
+Strawberry 2000 of the third benchmark set is 33 % visible. Whether its single fit ends near
+the truth or 50-100 deg off depends on the fit's seed (2-98 deg over seeds 0-9) and hence on a
+machine's rounding, so these tests assert what the restarts guarantee whatever the single fit
+does: they run whenever the observed fraction is below the threshold, the first fit competes,
+and the kept fit is the lowest-cost plausible one. How often restarts fix a wrong fit is a
+rate, measured over benchmark sets (docs/decisions/001-portable-tests.md).
 """
 
 from __future__ import annotations
 
 import dataclasses
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
+from fruitmap.completer import plausibility
 from fruitmap.completer.coverage import observed_fraction
-from fruitmap.completer.pipeline import complete
+from fruitmap.completer.initialisation import mean_shape_extent
+from fruitmap.completer.pipeline import _lowest_cost_plausible, complete
 from fruitmap.completer.request_codec import input_from_request, request_from_input
-from fruitmap.completer.types import CompletionParams, CompletionStatus
-from fruitmap.evaluation import metrics
+from fruitmap.completer.residual_block import FitState
+from fruitmap.completer.types import CompletionParams
 from fruitmap.evaluation.partial_fruit_cases import make_case
+from fruitmap.geometry import sim3, so3
 from fruitmap.priors.prior import load_prior
+from fruitmap.species import species_info
+
+# Outcomes rest on floating-point fits, training or fusion: run again on another numeric path.
+pytestmark = pytest.mark.numeric
 
 
 def test_observed_fraction_is_the_share_of_the_surface_near_the_points():
@@ -33,6 +44,10 @@ def test_observed_fraction_is_the_share_of_the_surface_near_the_points():
     assert observed_fraction(np.zeros((0, 3)), sphere) == 0.0
 
 
+# What status_message says after the restarts (not the refit from upright of step 3).
+RESTARTED = "rotations, kept"
+
+
 @pytest.fixture(scope="module")
 def mostly_unseen():
     case = make_case("strawberry", 0, count=20, first=2000)  # `fruitmap bench --first-case 2000`
@@ -43,31 +58,58 @@ def _with(inp, **overrides):
     return dataclasses.replace(inp, params=dataclasses.replace(CompletionParams(), **overrides))
 
 
-def test_a_mostly_unseen_strawberry_is_refitted_from_several_rotations(mostly_unseen):
-    case, inp = mostly_unseen
+def _cost(result) -> float:
+    return float(sum(result.term_costs.values()))
+
+
+def _pose_plausible(result, prior) -> bool:
+    bounds = plausibility.bounds_for(
+        species_info(result.species).height_range_m, mean_shape_extent(prior).height_m
+    )
+    return not plausibility.check(result.T_world_object, bounds)
+
+
+def test_a_mostly_unseen_fruit_is_refitted_whatever_its_first_fit_says(mostly_unseen):
+    _, inp = mostly_unseen
     prior = load_prior("strawberry")
     single = complete(_with(inp, restart_below_coverage=0.0), prior)
     restarted = complete(inp, prior)  # the species' default: restart below 0.4
 
+    # 0.29-0.35 over fit seeds 0-9: far below the threshold on any machine.
     assert single.observed_fraction < 0.4
-    assert "refitted from" not in single.status_message
-    assert metrics.rotation_error_deg(single.T_world_object, case.T_world_object) > 45.0
-    assert single.status is CompletionStatus.IMPLAUSIBLE
-
+    assert RESTARTED not in single.status_message
     assert "refitted from 5 rotations" in restarted.status_message
-    assert metrics.rotation_error_deg(restarted.T_world_object, case.T_world_object) < 10.0
-    assert restarted.status is CompletionStatus.CONVERGED
-    assert sum(restarted.term_costs.values()) < sum(single.term_costs.values())
+    # The single fit is the restarted run's first candidate (same seed, same computation), and
+    # the lowest-cost plausible candidate is kept: never a costlier plausible fit, never an
+    # implausible pose while a plausible candidate exists.
+    if _pose_plausible(single, prior):
+        assert _cost(restarted) <= _cost(single)
+        assert _pose_plausible(restarted, prior)
+    kept_first = "kept the first fit" in restarted.status_message
+    assert kept_first == (_cost(restarted) == _cost(single))
+
+
+def test_the_lowest_cost_plausible_fit_is_kept():
+    bounds = plausibility.PlausibilityBounds(scale_range=(0.5, 1.5), max_tilt_deg=60.0)
+    upright = sim3.from_parts(1.0, np.eye(3), [0.0, 0.0, 1.0])
+    lying = sim3.from_parts(1.0, so3.exp([np.radians(80.0), 0.0, 0.0]), [0.0, 0.0, 1.0])
+
+    def fit(T_world_object, cost):
+        return SimpleNamespace(state=FitState(sim3.inverse(T_world_object), None), cost=cost)
+
+    fits = [fit(upright, 3.0), fit(lying, 1.0), fit(upright, 2.0), fit(upright, 2.5)]
+    assert _lowest_cost_plausible(fits, bounds) == 2  # the lying fit is cheaper but implausible
+    assert _lowest_cost_plausible([fit(lying, 2.0), fit(lying, 1.0)], bounds) == 1  # none is
 
 
 def test_a_given_start_pose_is_never_restarted(mostly_unseen):
     _, inp = mostly_unseen
     prior = load_prior("strawberry")
     eager = _with(inp, restart_below_coverage=0.9)  # any fit of this fruit would be restarted
-    assert "refitted from" in complete(eager, prior).status_message
+    assert RESTARTED in complete(eager, prior).status_message
     started = complete(eager, prior, start_T_world_object=_upright_pose(inp, prior))
     assert started.observed_fraction < 0.9
-    assert "refitted from" not in started.status_message
+    assert RESTARTED not in started.status_message
 
 
 def _upright_pose(inp, prior) -> np.ndarray:

@@ -38,6 +38,9 @@ from fruitmap.rpc import arrays
 from fruitmap.rpc.status import error_info_from, retry_delay_s_from
 from fruitmap.v1 import common_pb2, completer_pb2, completer_pb2_grpc
 
+# Outcomes rest on floating-point fits, training or fusion: run again on another numeric path.
+pytestmark = pytest.mark.numeric
+
 
 @pytest.fixture(scope="module")
 def prior(tmp_path_factory):
@@ -355,8 +358,10 @@ def test_dense_raw_points_are_averaged_to_the_submap_density(served, prior):
     assert len(dense.points.data) == 200_000 * 3 * 4
     remote = result_from_response(stub.Complete(dense, timeout=60))
     submap = complete(input_from_request(_request()), prior)
+    # Over 4 training seeds of the tiny prior x 3 fit seeds the two centres were 0.3-6.2 mm
+    # apart and the scales within 3.4 %: both fits stop after 5 iterations, far from converged.
     np.testing.assert_allclose(
-        remote.T_world_object[:3, 3], submap.T_world_object[:3, 3], atol=3e-3
+        remote.T_world_object[:3, 3], submap.T_world_object[:3, 3], atol=0.012
     )
     assert remote.scale == pytest.approx(submap.scale, rel=0.1)
     _assert_serving(served)

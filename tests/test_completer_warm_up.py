@@ -11,10 +11,14 @@ import dataclasses
 import threading
 from concurrent.futures import ThreadPoolExecutor
 
+import pytest
 from completer_fixtures import SPECIES, train_tiny_prior
 
 from fruitmap.completer.prior_store import PriorStore
 from fruitmap.completer.warm_up import warm_up
+
+# Outcomes rest on floating-point fits, training or fusion: run again on another numeric path.
+pytestmark = pytest.mark.numeric
 
 
 class ThreadRecordingDecoder:

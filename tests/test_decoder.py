@@ -8,6 +8,9 @@ import torch
 from fruitmap.errors import InvalidArgumentError
 from fruitmap.priors.decoder import SdfDecoder, build_decoder
 
+# Outcomes rest on floating-point fits, training or fusion: run again on another numeric path.
+pytestmark = pytest.mark.numeric
+
 ARCHITECTURES = [
     {"hidden_width": 32, "hidden_layers": 3, "skip_layer": None},
     {"hidden_width": 24, "hidden_layers": 4, "skip_layer": 2},

@@ -6,12 +6,16 @@ import json
 from pathlib import Path
 
 import numpy as np
+import pytest
 import trimesh
 
 from fruitmap.cli.main import main
 from fruitmap.evaluation.report import score_results, write_report
 from fruitmap.run_results import FruitRecord, read_run_results, write_run_results
 from fruitmap.sequence import GroundTruth, GroundTruthFruit
+
+# Outcomes rest on floating-point fits, training or fusion: run again on another numeric path.
+pytestmark = pytest.mark.numeric
 
 
 def test_demo_maps_completes_and_scores(tmp_path, capsys):

@@ -12,6 +12,9 @@ from fruitmap.completer.problem import Linearisation
 from fruitmap.completer.residual_block import TermRows
 from fruitmap.errors import CancelledError, DeadlineExceededError
 
+# Outcomes rest on floating-point fits, training or fusion: run again on another numeric path.
+pytestmark = pytest.mark.numeric
+
 
 class ExponentialFit:
     """Residuals a exp(b t) - y, a small non-linear least-squares problem with known optimum."""

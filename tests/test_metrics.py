@@ -10,6 +10,9 @@ from scipy.spatial.transform import Rotation
 from fruitmap.errors import InvalidArgumentError
 from fruitmap.evaluation import metrics
 
+# Outcomes rest on floating-point fits, training or fusion: run again on another numeric path.
+pytestmark = pytest.mark.numeric
+
 
 def _sim3(scale: float, rotvec_deg=(0.0, 0.0, 0.0), t=(0.0, 0.0, 0.0)) -> np.ndarray:
     T = np.eye(4)

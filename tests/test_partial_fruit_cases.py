@@ -13,6 +13,9 @@ from fruitmap.completer.request_codec import MIN_POINTS, input_from_request, req
 from fruitmap.evaluation.partial_fruit_cases import VIEWS, make_case, partial_fruit_cases
 from fruitmap.species import SCENE_SEEDS
 
+# Outcomes rest on floating-point fits, training or fusion: run again on another numeric path.
+pytestmark = pytest.mark.numeric
+
 
 @pytest.mark.parametrize(("species", "index"), [("sweet_pepper", 0), ("strawberry", 19)])
 def test_case_is_a_valid_partial_view_of_its_fruit(species, index):

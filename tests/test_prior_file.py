@@ -10,6 +10,9 @@ from fruitmap.errors import InvalidArgumentError, NotFoundError
 from fruitmap.priors.decoder import SdfDecoder
 from fruitmap.priors.prior import ShapePrior, load_prior, shipped_priors
 
+# Outcomes rest on floating-point fits, training or fusion: run again on another numeric path.
+pytestmark = pytest.mark.numeric
+
 
 def _prior() -> ShapePrior:
     torch.manual_seed(0)

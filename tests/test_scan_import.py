@@ -14,10 +14,11 @@ from fruitmap.shapes import generate_fruit
 from fruitmap.shapes.scan_frame import find_scan_frame
 from fruitmap.shapes.scan_import import import_scan, import_scan_folder
 
-SCANS = Path(__file__).resolve().parents[2] / "shared" / "data" / "scans"
-needs_scans = pytest.mark.skipif(
-    not SCANS.is_dir(), reason=f"real scans folder {SCANS} is absent (it sits beside the clone)"
-)
+# Outcomes rest on floating-point fits, training or fusion: run again on another numeric path.
+pytestmark = pytest.mark.numeric
+
+# The seven YCB scans shipped with the repository (data/scans/SOURCES.md).
+SCANS = Path(__file__).resolve().parents[1] / "data" / "scans"
 
 
 def _write(mesh: trimesh.Trimesh, path: Path) -> Path:
@@ -32,7 +33,6 @@ def _reason(path, **kwargs) -> str:
     return error.value.reason
 
 
-@needs_scans
 @pytest.mark.parametrize("name", ["ycb_016_pear_google16k.ply", "ycb_013_apple_google16k.ply"])
 def test_real_scan_in_mm_and_m_gives_the_same_mesh(tmp_path, name):
     raw = trimesh.load(SCANS / name, process=False)
@@ -49,7 +49,6 @@ def test_real_scan_in_mm_and_m_gives_the_same_mesh(tmp_path, name):
     assert from_m.volume == pytest.approx(raw.volume, rel=1e-6)
 
 
-@needs_scans
 def test_every_real_scan_imports_with_its_size():
     meshes = import_scan_folder(SCANS)
     assert len(meshes) == 7
@@ -62,14 +61,12 @@ def test_every_real_scan_imports_with_its_size():
         assert spread == pytest.approx(raw_spread, rel=1e-6)
 
 
-@needs_scans
 def test_elongated_scan_gets_its_long_axis_as_z():
     pear = import_scan(SCANS / "ycb_016_pear_google16k.ply")
     assert pear.extents[2] == pytest.approx(pear.extents.max())
     assert pear.metadata["scan_import"]["axis_source"] == "inertia"
 
 
-@needs_scans
 def test_given_up_axis_is_used():
     apple = import_scan(SCANS / "ycb_013_apple_google16k.ply", up_axis="z")
     T_object_scan = np.array(apple.metadata["scan_import"]["T_object_scan"])

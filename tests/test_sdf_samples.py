@@ -10,6 +10,9 @@ from fruitmap.errors import InvalidArgumentError
 from fruitmap.priors.sdf_samples import sample_in_sphere, sample_sdf, signed_distance
 from fruitmap.shapes import generate_fruit
 
+# Outcomes rest on floating-point fits, training or fusion: run again on another numeric path.
+pytestmark = pytest.mark.numeric
+
 SPHERE_RADIUS_M = 0.04
 BOX_EXTENTS_M = np.array([0.06, 0.04, 0.03])
 

@@ -12,6 +12,9 @@ from fruitmap.shapes import generate_fruit, generate_strawberry, generate_sweet_
 from fruitmap.shapes.sweet_pepper import sweet_pepper_params
 from fruitmap.species import TRAINING_SEEDS, species_info
 
+# Outcomes rest on floating-point fits, training or fusion: run again on another numeric path.
+pytestmark = pytest.mark.numeric
+
 SPECIES = ["sweet_pepper", "strawberry"]
 SEEDS = [TRAINING_SEEDS.start + 37 * i for i in range(20)]
 

@@ -7,6 +7,9 @@ import pytest
 
 from fruitmap.geometry import sim3, so3
 
+# Outcomes rest on floating-point fits, training or fusion: run again on another numeric path.
+pytestmark = pytest.mark.numeric
+
 
 def _xis() -> list[np.ndarray]:
     rng = np.random.default_rng(0)

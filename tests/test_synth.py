@@ -22,6 +22,9 @@ from fruitmap.synth import segmenter, sensor
 from fruitmap.synth.pipeline import D435_COLOR_640x480, SynthConfig, generate_sequence
 from fruitmap.synth.scene import Kind
 
+# Outcomes rest on floating-point fits, training or fusion: run again on another numeric path.
+pytestmark = pytest.mark.numeric
+
 QUANTISATION_STD_M = 0.001 / np.sqrt(12.0)  # depth PNGs hold whole millimetres
 
 

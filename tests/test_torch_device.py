@@ -9,6 +9,9 @@ from fruitmap.errors import InvalidArgumentError
 from fruitmap.priors.prior import load_prior
 from fruitmap.torch_device import checked_device
 
+# Outcomes rest on floating-point fits, training or fusion: run again on another numeric path.
+pytestmark = pytest.mark.numeric
+
 
 def test_cpu_is_accepted() -> None:
     assert checked_device("cpu") == "cpu"

@@ -3,10 +3,14 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from completer_fixtures import SPHERE_CENTRE, SPHERE_RADIUS_M, sphere_input, with_background
 
 from fruitmap.completer.view_consistency import contradicted_points
 from fruitmap.geometry.camera import back_project
+
+# Outcomes rest on floating-point fits, training or fusion: run again on another numeric path.
+pytestmark = pytest.mark.numeric
 
 
 def test_fruit_points_stay_and_contradicted_points_go():

@@ -11,6 +11,9 @@ from completer_fixtures import SPHERE_CENTRE, write_sphere_sequence
 from fruitmap.errors import InvalidArgumentError, NotFoundError
 from fruitmap.view_crops import MIN_PADDING_PX, crop_view, padding_px, views_from_sequence
 
+# Outcomes rest on floating-point fits, training or fusion: run again on another numeric path.
+pytestmark = pytest.mark.numeric
+
 
 def _project(K, T_world_camera, point):
     camera = np.linalg.inv(T_world_camera) @ np.append(point, 1.0)

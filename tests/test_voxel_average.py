@@ -3,8 +3,12 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from fruitmap.geometry.voxel_average import voxel_downsample
+
+# Outcomes rest on floating-point fits, training or fusion: run again on another numeric path.
+pytestmark = pytest.mark.numeric
 
 
 def _row_wise_reference(points: np.ndarray, voxel_m: float) -> np.ndarray:
