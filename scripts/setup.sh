@@ -28,16 +28,30 @@ if [ ! -x .venv/bin/python ]; then
   "$python" -m venv .venv
 fi
 
-# 3. torch first, pinned: an unpinned torch pulls a multi-GB CUDA build; then the project.
+# 3. torch first, pinned and alone: an unpinned torch pulls a multi-GB CUDA build. Then every
+#    other package at the version and hash of requirements.lock (refreshed by scripts/lock.sh),
+#    then fruitmap itself without dependencies. The lock is for CPython 3.11 on x86_64 Linux;
+#    elsewhere the ranges of pyproject.toml are resolved instead (with a warning).
 stamp=.venv/.fruitmap-setup
-want=$(sha256sum pyproject.toml | cut -d' ' -f1)
+want=$(cat pyproject.toml requirements.lock | sha256sum | cut -d' ' -f1)
 if [ "$(cat "$stamp" 2>/dev/null)" != "$want" ]; then
   .venv/bin/python -m pip install -q --upgrade pip
   if ! .venv/bin/python -c 'import torch' 2>/dev/null; then
     echo "setup: installing torch==2.13.0"
-    .venv/bin/python -m pip install -q torch==2.13.0
+    .venv/bin/python -m pip install -q --no-deps torch==2.13.0
   fi
-  echo "setup: installing fruitmap (editable, dev extras)"
-  .venv/bin/python -m pip install -q -e ".[dev]"
+  if [ "$(uname -s)-$(uname -m)" = Linux-x86_64 ] &&
+     .venv/bin/python -c 'import sys; sys.exit(sys.version_info[:2] != (3, 11))'; then
+    echo "setup: installing the locked dependencies (requirements.lock, hashes checked)"
+    .venv/bin/python -m pip install -q --require-hashes -r requirements.lock
+    echo "setup: installing fruitmap (editable)"
+    .venv/bin/python -m pip install -q --no-deps -e .
+    .venv/bin/python -m pip check
+  else
+    echo "setup: requirements.lock is for CPython 3.11 on x86_64 Linux; installing from the" \
+      "ranges of pyproject.toml instead (versions may differ from the tested ones)" >&2
+    .venv/bin/python -m pip install -q torch==2.13.0
+    .venv/bin/python -m pip install -q -e ".[dev]"
+  fi
   echo "$want" > "$stamp"
 fi
