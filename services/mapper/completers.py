@@ -1,0 +1,78 @@
+"""Where the map's frozen fruits are completed: in this process, on remote workers, or nowhere.
+
+All three take a CompletionInput and return a CompletionResult (or raise a fruitmap error), so
+the completion queue does not care which it has. The factory `make_completer` is the only
+place that reads where completers are.
+"""
+
+from __future__ import annotations
+
+import threading
+from typing import Protocol
+
+from fruitmap.completer.types import CompletionInput, CompletionResult
+from fruitmap.errors import FailedPreconditionError
+
+
+class Completer(Protocol):
+    def complete(self, inp: CompletionInput) -> CompletionResult: ...
+
+    def close(self) -> None: ...
+
+
+class InProcessCompleter:
+    """The completer pipeline in this process (the embedded default); priors load on first use."""
+
+    def __init__(self, *, device: str = "cpu", prior_files: tuple[str, ...] = ()):
+        self._device = device
+        self._prior_files = tuple(prior_files)
+        self._store = None
+        self._lock = threading.Lock()
+
+    def _prior(self, species: str):
+        with self._lock:
+            if self._store is None:
+                from fruitmap.completer.prior_store import PriorStore
+
+                self._store = PriorStore.load(list(self._prior_files), device=self._device)
+        return self._store.get(species)
+
+    def complete(self, inp: CompletionInput) -> CompletionResult:
+        from fruitmap.completer.pipeline import complete
+
+        return complete(inp, self._prior(inp.species), device=self._device)
+
+    def close(self) -> None:
+        pass
+
+
+class RemoteCompleter:
+    """CompleterService workers behind one client (round robin over a list or a dns: name)."""
+
+    def __init__(self, targets: str | list[str], *, timeout_s: float = 120.0):
+        from fruitmap.clients.completer_client import CompleterClient
+
+        self._client = CompleterClient(targets, timeout_s=timeout_s)
+
+    def complete(self, inp: CompletionInput) -> CompletionResult:
+        return self._client.complete(inp)
+
+    def close(self) -> None:
+        self._client.close()
+
+
+class NoCompleter:
+    """Frozen fruits stay frozen (benchmarks of ingest alone, or a map kept for later)."""
+
+    def complete(self, inp: CompletionInput) -> CompletionResult:
+        raise FailedPreconditionError("this map has no completer", reason="NO_COMPLETER")
+
+    def close(self) -> None:
+        pass
+
+
+def make_completer(addresses: str | list[str] | None, *, device: str = "cpu") -> Completer:
+    """Remote workers when addresses are given, else the in-process completer."""
+    if addresses:
+        return RemoteCompleter(addresses)
+    return InProcessCompleter(device=device)
