@@ -38,21 +38,25 @@ def test_demo_maps_completes_and_scores(tmp_path, capsys):
         )
         == 0
     )
-    fruits = json.loads((out / "run" / "fruits.json").read_text())
+    run = out / "eval" / "run"
+    fruits = json.loads((run / "fruits.json").read_text())
     assert {"id", "species", "T_world_object", "scale", "mesh", "status", "observations"} <= set(
         fruits[0]
     )
     completed = [f for f in fruits if f["mesh"]]
     assert completed, "no fruit was completed"
     for fruit in completed:
-        mesh = trimesh.load(out / "run" / fruit["mesh"], force="mesh")
+        mesh = trimesh.load(run / fruit["mesh"], force="mesh")
         assert mesh.is_watertight
-        assert (out / "run" / "observations" / f"{fruit['id']}.ply").is_file()
+        assert (run / "observations" / f"{fruit['id']}.ply").is_file()
+    assert len(trimesh.load(run / "background.ply", force="mesh").faces) > 1000
     report = json.loads((out / "eval" / "report.json").read_text())
-    summary = report["summary"]
-    assert summary["matched_fruits"] >= 1
-    # A demo that completes fruits somewhere else entirely would match nothing within 5 cm.
-    assert summary["median_translation_error_mm"] < 20.0
+    for name in ("run", "perfect_tracking", "oracle"):
+        summary = report[name]["completion"]["summary"]
+        assert summary["matched_fruits"] >= 1
+        # A demo that completes fruits somewhere else entirely would match nothing within 5 cm.
+        assert summary["median_translation_error_mm"] < 20.0
+    assert report["run"]["tracking"]["merges"] == report["run"]["tracking"]["false_fruits"] == 0
     assert (out / "eval" / "report.md").is_file() and (out / "eval" / "errors.png").is_file()
     assert "report:" in capsys.readouterr().out
 
@@ -68,10 +72,10 @@ def test_demo_hangs_the_given_meshes_and_completes_them(tmp_path, capsys):
     assert main([*argv, "--threads", "1", "--fruit-meshes", str(meshes)]) == 0
     truth = json.loads((out / "sequence" / "groundtruth" / "fruits.json").read_text())
     assert [Path(f["source"]).name for f in truth] == ["ellipsoid.ply", "ellipsoid.ply"]
-    report = json.loads((out / "eval" / "report.json").read_text())
+    summary = json.loads((out / "eval" / "report.json").read_text())["run"]["completion"]["summary"]
     # Completed and matched (within 5 cm) against the given shapes, not procedural peppers.
-    assert report["summary"]["matched_fruits"] >= 1
-    assert report["summary"]["median_chamfer_mm"] < 10.0
+    assert summary["matched_fruits"] >= 1
+    assert summary["median_chamfer_mm"] < 10.0
     assert "shapes from" in capsys.readouterr().out
 
 

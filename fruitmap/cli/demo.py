@@ -1,20 +1,15 @@
 """`fruitmap demo`: a small synthetic row, every fruit completed, the result scored.
 
-Runs embedded (no servers): synth -> gather each fruit's points and views -> complete -> write
-the `run` result layout -> score against the ground truth. Until the mapper lands, fruits are
-associated across frames with the ground-truth label map (a perfect tracker); depth noise,
-mask errors and occlusions are the robot's.
+Runs embedded (no servers): synth -> run (the mapper tracks the fruits, freezes them and hands
+them to the completer) -> eval (scores against the ground truth, next to the same row through
+the perfect tracker, so the cost of tracking shows). Depth noise, mask errors and occlusions
+are the robot's.
 """
 
 from __future__ import annotations
 
-import logging
 import time
 from pathlib import Path
-
-_log = logging.getLogger(__name__)
-
-MIN_POINTS = 50
 
 
 def register(subparsers) -> None:
@@ -38,101 +33,23 @@ def register(subparsers) -> None:
     parser.set_defaults(func=run_demo)
 
 
-def _write_points(path: Path, points) -> None:
-    import trimesh
-
-    path.parent.mkdir(parents=True, exist_ok=True)
-    trimesh.PointCloud(points).export(path)
-
-
-def _complete_all(sequence_dir: Path, run_dir: Path, species: str, device: str) -> list:
-    from fruitmap.completer.pipeline import complete
-    from fruitmap.completer.types import CompletionInput
-    from fruitmap.errors import FittingError
-    from fruitmap.evaluation.oracle_observations import fruit_views, gather_points
-    from fruitmap.priors.prior import load_prior
-    from fruitmap.run_results import FruitRecord
-    from fruitmap.sequence import Sequence
-
-    prior = load_prior(species, device=device)
-    observations = gather_points(sequence_dir)
-    records = []
-    for truth in Sequence(sequence_dir).groundtruth.fruits:
-        seen = observations.get(truth.id)
-        if seen is None or len(seen.points_world) < MIN_POINTS:
-            _log.info("fruit %d: too few observations, not completed", truth.id)
-            records.append(
-                FruitRecord(
-                    truth.id,
-                    species,
-                    "insufficient_observations",
-                    0 if seen is None else len(seen.frames),
-                )
-            )
-            continue
-        # The observed points too, so `fruitmap complete --points` can be tried on them.
-        _write_points(run_dir / "observations" / f"{truth.id}.ply", seen.points_world)
-        views = fruit_views(sequence_dir, truth.id)
-        try:
-            result = complete(
-                CompletionInput(species, seen.points_world, views), prior, device=device
-            )
-        except FittingError as error:
-            records.append(
-                FruitRecord(
-                    truth.id,
-                    species,
-                    "failed",
-                    len(seen.frames),
-                    extra={"status_message": error.message},
-                )
-            )
-            continue
-        print(
-            f"  fruit {truth.id:3d}: {len(seen.points_world):5d} points, {len(views)} views, "
-            f"{result.iterations:2d} iterations, {result.timings['total_s']:.2f} s, "
-            f"{result.status.value}"
-        )
-        records.append(
-            FruitRecord(
-                truth.id,
-                species,
-                result.status.value,
-                len(seen.frames),
-                result.T_world_object,
-                result.scale,
-                result.vertices_world,
-                result.faces,
-                extra={
-                    "latent": [float(x) for x in result.latent],
-                    "iterations": result.iterations,
-                    "converged": result.converged,
-                    "time_s": result.timings["total_s"],
-                    "status_message": result.status_message,
-                    "observed_fraction": result.observed_fraction,
-                    "contradicted_fraction": result.contradicted_fraction,
-                    "points_contradicted_fraction": result.points_contradicted_fraction,
-                },
-            )
-        )
-    return records
-
-
 def run_demo(args) -> int:
     import torch
 
-    from fruitmap.evaluation.report import score_results, write_report
-    from fruitmap.run_results import read_run_results, write_run_results
-    from fruitmap.sequence import Sequence
+    from fruitmap.cli.run import summary_line
+    from fruitmap.evaluation.row_evaluation import evaluate_row
+    from fruitmap.mapper.completers import InProcessCompleter
     from fruitmap.synth.pipeline import SynthConfig, generate_sequence
+    from fruitmap.torch_device import checked_device
 
+    checked_device(args.device)
     torch.set_num_threads(args.threads)
     out = Path(args.out)
-    sequence_dir, run_dir, eval_dir = out / "sequence", out / "run", out / "eval"
+    sequence_dir, eval_dir = out / "sequence", out / "eval"
     start = time.perf_counter()
     shapes_note = f" (shapes from {args.fruit_meshes})" if args.fruit_meshes else ""
     print(
-        f"1/3 synth: {args.frames} frames of a {args.species} row with {args.fruits} fruits"
+        f"1/2 synth: {args.frames} frames of a {args.species} row with {args.fruits} fruits"
         + shapes_note
     )
     generate_sequence(
@@ -146,24 +63,21 @@ def run_demo(args) -> int:
             fruit_meshes=Path(args.fruit_meshes) if args.fruit_meshes else None,
         )
     )
-    print("2/3 complete every fruit (embedded completer)")
-    records = _complete_all(sequence_dir, run_dir, args.species, args.device)
-    write_run_results(run_dir, records)
-    print("3/3 score against the ground truth")
-    report = score_results(read_run_results(run_dir), Sequence(sequence_dir).groundtruth)
-    report_md = write_report(report, eval_dir, title=f"fruitmap demo ({args.species})")
-    s = report["summary"]
     print(
-        f"\n{s['matched_fruits']}/{s['true_fruits']} fruits completed and matched "
-        f"({s['implausible_fruits']} of the completions reported implausible); "
-        f"median chamfer {s['median_chamfer_mm'] or float('nan'):.2f} mm, "
-        f"F-score@5mm {100 * (s['median_fscore'] or float('nan')):.1f} %, "
-        f"E_rot {s['median_rotation_error_deg'] or float('nan'):.1f} deg, "
-        f"E_tran {s['median_translation_error_mm'] or float('nan'):.1f} mm "
-        f"({time.perf_counter() - start:.0f} s)"
+        "2/2 run and eval: map the row and complete every fruit (embedded mapper and "
+        "completer), with the projective tracker and with the perfect tracker, and score both"
     )
+    report = evaluate_row(
+        sequence_dir,
+        eval_dir,
+        completer_factory=lambda: InProcessCompleter(device=args.device),
+    )
+    implausible = report["run"]["completion"]["summary"]["implausible_fruits"]
+    print(f"\n{summary_line(report)}")
+    print(f"({implausible} completions of the mapper run reported implausible; "
+          f"{time.perf_counter() - start:.0f} s in all)")  # fmt: skip
     print(
-        f"sequence: {sequence_dir}\nresults:  {run_dir / 'fruits.json'} and {run_dir / 'meshes'}"
-        f"\nreport:   {report_md}"
+        f"sequence: {sequence_dir}\nresults:  {eval_dir / 'run' / 'fruits.json'} and "
+        f"{eval_dir / 'run' / 'meshes'}\nreport:   {eval_dir / 'report.md'}"
     )
     return 0

@@ -15,6 +15,7 @@ import sys
 COMMAND_MODULES = [
     "fruitmap.cli.serve",
     "fruitmap.cli.complete",
+    "fruitmap.cli.run",
     "fruitmap.cli.bench",
     "fruitmap.cli.synth",
     "fruitmap.cli.demo",

@@ -115,7 +115,8 @@ def _markdown(report: dict, title: str) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _plot(report: dict, path: Path) -> None:
+def write_plot(report: dict, path: Path) -> None:
+    """errors.png: chamfer, rotation and translation error per matched fruit."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -146,5 +147,5 @@ def write_report(report: dict, out_dir: str | Path, title: str = "fruitmap evalu
     (out / "report.json").write_text(json.dumps(report, indent=2))
     (out / "report.md").write_text(_markdown(report, title))
     if report["fruits"]:
-        _plot(report, out / "errors.png")
+        write_plot(report, out / "errors.png")
     return out / "report.md"

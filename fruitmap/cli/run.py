@@ -1,0 +1,159 @@
+"""`fruitmap run` and `fruitmap eval`: a sequence folder mapped and every fruit completed.
+
+run (design brief Sec. 2): DIR/fruits.json, DIR/meshes/<id>.ply, DIR/background.ply, plus
+DIR/observations/, DIR/tracking.json and DIR/run.json (services/mapper/pipeline.py).
+eval: run twice (projective and perfect tracking) and score both against the ground truth:
+DIR/report.json, DIR/report.md, DIR/errors.png (fruitmap/evaluation/row_evaluation.py).
+Embedded (the mapper and the completer in this process) unless `--completer` names workers.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+
+def _common(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--dataset", required=True, help="sequence folder (docs/sequences.md)")
+    parser.add_argument("--out", required=True, help="output folder")
+    parser.add_argument(
+        "--completer",
+        help="completer workers HOST:PORT[,HOST:PORT...] or dns:///NAME:PORT; "
+        "default: the completer in this process",
+    )
+    parser.add_argument(
+        "--map-param",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="a map setting (docs/mapper.md lists them), e.g. fruit_voxel_m=0.01; repeatable",
+    )
+    parser.add_argument(
+        "--workers", type=int, default=1, help="completions at once (default 1; 2 x the "
+        "number of remote workers is a good start)",
+    )  # fmt: skip
+    parser.add_argument("--device", default="cpu", help="torch device in-process: cpu or cuda")
+    parser.add_argument("--threads", type=int, default=2, help="torch threads in-process")
+
+
+def register(subparsers) -> None:
+    run = subparsers.add_parser(
+        "run",
+        help="map a sequence folder and complete every fruit",
+        description="Map a sequence (panoptic TSDF map, fruit tracking, freeze) and complete "
+        "every fruit, embedded or with remote completers.",
+    )
+    _common(run)
+    run.add_argument(
+        "--perfect-tracking",
+        action="store_true",
+        help="associate fruits through the ground truth's labels (synthetic data only)",
+    )
+    run.add_argument("--no-completion", action="store_true", help="map only; fruits stay frozen")
+    run.set_defaults(func=_run)
+
+    evaluate = subparsers.add_parser(
+        "eval",
+        help="run a synthetic sequence and score it against its ground truth",
+        description="Run a sequence with the projective tracker and with the perfect "
+        "(ground-truth) tracker, and score tracking and completion against the ground truth.",
+    )
+    _common(evaluate)
+    evaluate.add_argument(
+        "--no-perfect-tracking", action="store_true", help="skip the perfect-tracking run"
+    )
+    evaluate.add_argument(
+        "--no-oracle", action="store_true", help="skip the oracle-observations reference"
+    )
+    evaluate.set_defaults(func=_eval)
+
+
+def _settings(args):
+    from fruitmap.mapper.settings import map_settings, parse_map_params
+
+    return map_settings(**parse_map_params(args.map_param))
+
+
+def _completer_factory(args):
+    import torch
+
+    from fruitmap.mapper.completers import make_completer
+    from fruitmap.torch_device import checked_device
+
+    if not args.completer:
+        checked_device(args.device)
+        torch.set_num_threads(args.threads)
+    return lambda: make_completer(args.completer, device=args.device)
+
+
+def _run(args: argparse.Namespace) -> int:
+    from fruitmap.mapper.pipeline import run_sequence
+
+    settings = _settings(args)
+    completer = None if args.no_completion else _completer_factory(args)()
+    try:
+        summary = run_sequence(
+            args.dataset,
+            args.out,
+            settings=settings,
+            completer=completer,
+            completion_workers=args.workers,
+            perfect_tracking=args.perfect_tracking,
+            progress=True,
+        )
+    finally:
+        if completer is not None:
+            completer.close()
+    statuses = ", ".join(f"{n} {s}" for s, n in sorted(summary.statuses.items())) or "none"
+    print(
+        f"{summary.frames} frames at {summary.ingest_fps:.1f} fps ingest; {summary.fruits} "
+        f"fruits ({statuses}); {summary.discarded_candidates} unconfirmed candidates dropped; "
+        f"{summary.wall_s:.1f} s in all\nresults: {summary.out / 'fruits.json'}"
+    )
+    return 0
+
+
+def _eval(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from fruitmap.evaluation.row_evaluation import evaluate_row
+
+    report = evaluate_row(
+        args.dataset,
+        args.out,
+        settings=_settings(args),
+        completer_factory=_completer_factory(args),
+        completion_workers=args.workers,
+        perfect_tracking=not args.no_perfect_tracking,
+        oracle=not args.no_oracle,
+        progress=True,
+    )
+    print(summary_line(report))
+    print(f"report: {Path(args.out) / 'report.md'}")
+    return 0
+
+
+def summary_line(report: dict) -> str:
+    """One line per run of an eval report: tracking counts and median completion scores."""
+    lines = []
+    for name in ("run", "perfect_tracking", "oracle"):
+        if name not in report:
+            continue
+        t, c = report[name]["tracking"], report[name]["completion"]["summary"]
+
+        def median(key, scale=1.0, c=c):
+            value = c.get(f"median_{key}")
+            return float("nan") if value is None else scale * value
+
+        tracking = (
+            f"{t['map_fruits']} map fruits for {t['true_fruits']} true ({t['splits']} splits, "
+            f"{t['merges']} merges, {t['false_fruits']} false, {t['misses']} missed); "
+            if t
+            else ""
+        )
+        lines.append(
+            f"{name}: {tracking}{c['matched_fruits']} completed and matched: chamfer "
+            f"{median('chamfer_mm'):.2f} mm, F-score@5mm {median('fscore', 100):.1f} %, "
+            f"E_rot {median('rotation_error_deg'):.1f} deg, "
+            f"E_tran {median('translation_error_mm'):.1f} mm"
+        )
+    return "\n".join(lines)

@@ -1,0 +1,76 @@
+"""`fruitmap run` and `fruitmap eval` on a small synthetic row: the contract's files, scores."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import trimesh
+
+from fruitmap.cli.main import main
+from fruitmap.synth.pipeline import SynthConfig, generate_sequence
+
+# Outcomes rest on floating-point fits, training or fusion: run again on another numeric path.
+pytestmark = pytest.mark.numeric
+
+
+@pytest.fixture(scope="module")
+def row(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("row") / "seq"
+    generate_sequence(SynthConfig(out=folder, n_fruits=3, n_frames=30, seed=4))
+    return folder
+
+
+def test_run_writes_the_contract_files_and_every_fruit_has_a_mesh(row, tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["run", "--dataset", str(row), "--out", str(out), "--threads", "1"]) == 0
+    fruits = json.loads((out / "fruits.json").read_text())
+    assert len(fruits) >= 2
+    for fruit in fruits:
+        assert {"id", "species", "T_world_object", "scale", "mesh", "status", "observations"} <= (
+            set(fruit)
+        )
+        assert fruit["status"] in ("completed", "implausible"), fruit["status_message"]
+        assert fruit["mesh"] == f"meshes/{fruit['id']}.ply" and fruit["observations"] >= 3
+        mesh = trimesh.load(out / fruit["mesh"], force="mesh")
+        T = np.array(fruit["T_world_object"])
+        # World frame: the mesh lies around the fruit's pose.
+        assert np.linalg.norm(mesh.vertices.mean(axis=0) - T[:3, 3]) < 0.03
+        assert np.cbrt(np.linalg.det(T[:3, :3])) == pytest.approx(fruit["scale"], rel=1e-6)
+        assert (out / "observations" / f"{fruit['id']}.ply").is_file()
+    background = trimesh.load(out / "background.ply", force="mesh")
+    assert len(background.faces) > 1000 and background.visual.vertex_colors.shape[1] == 4
+    tracking = json.loads((out / "tracking.json").read_text())
+    assert set(tracking["fruits"]) == {str(f["id"]) for f in fruits}
+    run_info = json.loads((out / "run.json").read_text())
+    assert run_info["frames"] == 30 and run_info["settings"]["fruit_voxel_m"] == 0.003
+    assert "fps ingest" in capsys.readouterr().out
+
+
+def test_eval_scores_the_mapper_next_to_the_perfect_tracker(row, tmp_path, capsys):
+    out = tmp_path / "eval"
+    argv = ["eval", "--dataset", str(row), "--out", str(out), "--threads", "1", "--no-oracle"]
+    assert main(argv) == 0
+    report = json.loads((out / "report.json").read_text())
+    assert set(report) == {"dataset", "run", "perfect_tracking"}
+    for name in ("run", "perfect_tracking"):
+        tracking = report[name]["tracking"]
+        assert tracking["true_fruits"] >= 2
+        assert tracking["merges"] == tracking["false_fruits"] == 0
+        assert report[name]["completion"]["summary"]["matched_fruits"] >= 2
+    assert report["perfect_tracking"]["tracking"]["splits"] == 0
+    text = (out / "report.md").read_text()
+    assert "| splits |" in text and "mapper, perfect tracking" in text
+    assert "report:" in capsys.readouterr().out
+
+
+def test_map_params_are_checked(row, tmp_path, capsys):
+    base = ["run", "--dataset", str(row), "--out", str(tmp_path / "o")]
+    assert main([*base, "--map-param", "fruit_voxel=0.01"]) == 1
+    assert "[BAD_ARG]" in capsys.readouterr().err
+    assert main([*base, "--map-param", "fruit_voxel_m=1"]) == 1
+    assert "[BAD_MAP_SETTING]" in capsys.readouterr().err
+    assert main([*base, "--map-param", "min_depth_m=2", "--no-completion"]) == 1
+    assert "min_depth_m must be below max_depth_m" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
