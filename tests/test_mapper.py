@@ -230,3 +230,25 @@ def test_a_bad_frame_is_rejected_with_its_reason_and_changes_nothing(case, reaso
     frame, _ = render(balls, camera_at(0.06), 10)
     mapper.integrate(frame)
     assert mapper.frames_integrated == before[0] + 1
+
+
+def test_views_spread_over_directions_and_skip_slivers_cut_by_the_border():
+    from fruitmap.completer.types import ViewObservation
+    from fruitmap.mapper.map.observations import ObservationRecord, select_views
+
+    def record(index, x, pixels, cut=False):
+        T = np.eye(4)
+        T[:3, 3] = [x, -0.5, 1.0]
+        view = ViewObservation(np.eye(3), T, np.zeros((2, 2), np.float32), np.ones((2, 2), bool))
+        return ObservationRecord(index, view, pixels, cut)
+
+    centre = np.array([0.0, 0.0, 1.0])
+    records = [record(i, -0.3 + 0.05 * i, 5000 + 100 * i) for i in range(13)]
+    records[0] = record(0, -0.3, 900, cut=True)  # entering the image: a cut sliver
+    chosen = select_views(records, centre, 3, pool_factor=5)
+    assert [r.frame_index for r in chosen] == sorted(r.frame_index for r in chosen)
+    assert 0 not in [r.frame_index for r in chosen]
+    # The farthest directions first: the two ends of what is left, and one between them.
+    assert chosen[0].frame_index == 1 and chosen[-1].frame_index == 12
+    # With too few whole masks the slivers are used rather than nothing.
+    assert len(select_views(records[:2], centre, 3)) == 2

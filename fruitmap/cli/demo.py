@@ -67,11 +67,7 @@ def run_demo(args) -> int:
         "2/2 run and eval: map the row and complete every fruit (embedded mapper and "
         "completer), with the projective tracker and with the perfect tracker, and score both"
     )
-    report = evaluate_row(
-        sequence_dir,
-        eval_dir,
-        completer_factory=lambda: InProcessCompleter(device=args.device),
-    )
+    report = evaluate_row(sequence_dir, eval_dir, completer=InProcessCompleter(device=args.device))
     implausible = report["run"]["completion"]["summary"]["implausible_fruits"]
     print(f"\n{summary_line(report)}")
     print(f"({implausible} completions of the mapper run reported implausible; "

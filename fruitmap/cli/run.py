@@ -73,7 +73,7 @@ def _settings(args):
     return map_settings(**parse_map_params(args.map_param))
 
 
-def _completer_factory(args):
+def _completer(args):
     import torch
 
     from fruitmap.mapper.completers import make_completer
@@ -82,14 +82,14 @@ def _completer_factory(args):
     if not args.completer:
         checked_device(args.device)
         torch.set_num_threads(args.threads)
-    return lambda: make_completer(args.completer, device=args.device)
+    return make_completer(args.completer, device=args.device)
 
 
 def _run(args: argparse.Namespace) -> int:
     from fruitmap.mapper.pipeline import run_sequence
 
     settings = _settings(args)
-    completer = None if args.no_completion else _completer_factory(args)()
+    completer = None if args.no_completion else _completer(args)
     try:
         summary = run_sequence(
             args.dataset,
@@ -117,16 +117,21 @@ def _eval(args: argparse.Namespace) -> int:
 
     from fruitmap.evaluation.row_evaluation import evaluate_row
 
-    report = evaluate_row(
-        args.dataset,
-        args.out,
-        settings=_settings(args),
-        completer_factory=_completer_factory(args),
-        completion_workers=args.workers,
-        perfect_tracking=not args.no_perfect_tracking,
-        oracle=not args.no_oracle,
-        progress=True,
-    )
+    settings = _settings(args)
+    completer = _completer(args)
+    try:
+        report = evaluate_row(
+            args.dataset,
+            args.out,
+            settings=settings,
+            completer=completer,
+            completion_workers=args.workers,
+            perfect_tracking=not args.no_perfect_tracking,
+            oracle=not args.no_oracle,
+            progress=True,
+        )
+    finally:
+        completer.close()
     print(summary_line(report))
     print(f"report: {Path(args.out) / 'report.md'}")
     return 0

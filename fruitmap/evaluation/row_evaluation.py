@@ -36,13 +36,14 @@ def evaluate_row(
     out_dir: str | Path,
     *,
     settings=None,
-    completer_factory=None,
+    completer=None,
     completion_workers: int = 1,
     perfect_tracking: bool = True,
     oracle: bool = True,
     progress: bool = False,
 ) -> dict:
-    """Runs, scores and writes the report; returns it (report.json's content)."""
+    """Runs, scores and writes the report; returns it (report.json's content). `completer`
+    serves every run (the caller closes it); None maps only."""
     from fruitmap.mapper.pipeline import TRACKING_FILE, run_sequence
     from fruitmap.sequence import Sequence
 
@@ -61,20 +62,15 @@ def evaluate_row(
     variants = [(RUN_DIR, False)] + ([(PERFECT_DIR, True)] if perfect_tracking else [])
     report: dict = {"dataset": str(dataset)}
     for name, perfect in variants:
-        completer = completer_factory() if completer_factory else None
-        try:
-            summary = run_sequence(
-                dataset,
-                out / name,
-                settings=settings,
-                completer=completer,
-                completion_workers=completion_workers,
-                perfect_tracking=perfect,
-                progress=progress,
-            )
-        finally:
-            if completer is not None:
-                completer.close()
+        summary = run_sequence(
+            dataset,
+            out / name,
+            settings=settings,
+            completer=completer,
+            completion_workers=completion_workers,
+            perfect_tracking=perfect,
+            progress=progress,
+        )
         scores = score_results(read_run_results(out / name), groundtruth)
         tracking = json.loads((out / name / TRACKING_FILE).read_text())
         run_info = json.loads((out / name / "run.json").read_text())
@@ -86,14 +82,10 @@ def evaluate_row(
             "statuses": summary.statuses,
             "median_completion_s": run_info["median_completion_s"],
         }
-    if oracle and completer_factory is not None:
+    if oracle and completer is not None:
         from fruitmap.evaluation.oracle_run import run_oracle
 
-        completer = completer_factory()
-        try:
-            info = run_oracle(dataset, out / ORACLE_DIR, completer)
-        finally:
-            completer.close()
+        info = run_oracle(dataset, out / ORACLE_DIR, completer)
         seconds = info["completion_s"]
         report[ORACLE_DIR] = {
             "completion": score_results(read_run_results(out / ORACLE_DIR), groundtruth),

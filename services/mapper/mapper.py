@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from fruitmap.completer.types import CompletionInput, CompletionParams, CompletionStatus
+from fruitmap.map_resolution import FRUIT_VOXEL_M
 from fruitmap.mapper.frame import MapperFrame, validate_frame
 from fruitmap.mapper.management import lifecycle
 from fruitmap.mapper.management.completion_queue import CompletionQueue, Job
@@ -37,6 +38,8 @@ NO_COLOR_GREY = 128
 # (sweet pepper 8 cm -> 6 cm; strawberry 4 cm -> 3 cm): a fruit's visible side spans about
 # its radius in depth.
 FRUIT_DEPTH_BAND = 0.75
+# A mask within this many pixels of the image border is cut by it (observations.py).
+BORDER_PX = 2
 
 
 @dataclass
@@ -178,7 +181,15 @@ class Mapper:
         band_m = FRUIT_DEPTH_BAND * species_info(submap.species).radius_bound_m
         surface = fruit_surface_pixels(view.mask, view.depth_m, band_m)
         masked = np.where(surface, view.depth_m, 0.0).astype(np.float32)
-        record = ObservationRecord(frame.index, view, detection.pixels)
+        x0, y0, x1, y1 = detection.box
+        height, width = frame.depth_m.shape
+        cut = (
+            x0 <= BORDER_PX
+            or y0 <= BORDER_PX
+            or x1 >= width - BORDER_PX
+            or y1 >= height - BORDER_PX
+        )
+        record = ObservationRecord(frame.index, view, detection.pixels, cut)
         submap.integrate(masked, view.K, frame.T_world_camera, record, detection.label, frame_count)
 
     def _after_events(self, events: lifecycle.LifecycleEvents) -> None:
@@ -193,7 +204,7 @@ class Mapper:
 
     def completion_input(self, submap: FruitSubmap) -> CompletionInput:
         """What a CompleteRequest for this fruit carries: surface points and the best views."""
-        points = submap.surface()
+        points = submap.completion_points(FRUIT_VOXEL_M)
         if len(points) > self.settings.max_points:
             rng = np.random.default_rng(submap.submap_id)
             points = points[np.sort(rng.choice(len(points), self.settings.max_points, False))]

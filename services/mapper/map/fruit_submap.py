@@ -91,6 +91,23 @@ class FruitSubmap:
             self._surface = self.volume.surface_points()
         return self._surface
 
+    def completion_points(self, spacing_m: float) -> np.ndarray:
+        """The surface at about `spacing_m` between points, what the completer expects (its
+        clean-up is tuned to a 3 mm submap): the surface points of a submap that fine, or
+        points sampled on the marching-cubes mesh of a coarser one (a 1 cm map's 1 cm points
+        are too sparse for its 1 cm clustering)."""
+        if self.volume.voxel_m <= spacing_m * 1.01:
+            return self.surface()
+        import trimesh
+
+        vertices, faces, _ = self.volume.mesh()
+        if len(faces) == 0:
+            return self.surface()
+        mesh = trimesh.Trimesh(vertices, faces, process=False)
+        count = max(1, int(mesh.area / spacing_m**2))
+        points, _ = trimesh.sample.sample_surface(mesh, count, seed=self.submap_id)
+        return np.asarray(points, dtype=np.float64)
+
     def centre(self) -> np.ndarray | None:
         surface = self.surface()
         if len(surface) == 0:

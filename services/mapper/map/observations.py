@@ -4,7 +4,11 @@ The completer's rendering terms need views: a depth crop and a mask around the f
 camera of the frame (fruitmap.view_crops makes the crop). Which K views (paper: the frames
 the submap was built from; default 5): the widest spread of viewing directions among the
 frames with the largest masks, because views from one direction add pixels but no new
-constraint on the unseen side, and small masks carry few pixels.
+constraint on the unseen side, and small masks carry few pixels. Masks cut by the image border
+and masks under a quarter of the largest are left out while enough others remain: the widest
+directions are the frames where the fruit enters or leaves the image, and on a synthetic
+row one such sliver (1006 px at the border, against 6000-9500 px) made a pepper's fit 5.1 mm
+off instead of 1.9 mm.
 """
 
 from __future__ import annotations
@@ -23,6 +27,7 @@ class ObservationRecord:
     frame_index: int
     view: ViewObservation  # the crop the completer gets (mask box plus a margin)
     mask_pixels: int
+    touches_border: bool = False  # the mask reaches the image border: the fruit is cut
 
     @property
     def camera_position(self) -> np.ndarray:
@@ -53,6 +58,10 @@ def select_views(
     usable = [r for r in records if r.mask_pixels >= min_pixels]
     if count <= 0 or not usable:
         return []
+    largest = max(r.mask_pixels for r in usable)
+    whole = [r for r in usable if not r.touches_border and r.mask_pixels >= 0.25 * largest]
+    if len(whole) >= count:
+        usable = whole
     pool = sorted(usable, key=lambda r: (-r.mask_pixels, r.frame_index))[: pool_factor * count]
     directions = np.array([centre_world - r.camera_position for r in pool], dtype=np.float64)
     directions /= np.maximum(np.linalg.norm(directions, axis=1, keepdims=True), 1e-12)
