@@ -12,6 +12,8 @@ BENCH_MODULES = [
     "fruitmap.cli.bench_completer",
     "fruitmap.cli.bench_synth",
     "fruitmap.cli.bench_decoder",
+    "fruitmap.cli.bench_mapper",
+    "fruitmap.cli.bench_rows",
 ]
 
 

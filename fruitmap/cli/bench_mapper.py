@@ -1,0 +1,68 @@
+"""`fruitmap bench mapper`: frames per second of the mapper's ingest (fruitmap.evaluation.
+mapper_benchmark). Without --dataset it first writes a 640x480 synthetic row (--frames,
+--fruits, --seed). Writes OUT/mapper.json and OUT/mapper.md."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import tempfile
+from datetime import UTC, datetime
+from pathlib import Path
+
+
+def register(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "mapper",
+        help="ingest frames per second of the mapper (decode + integrate + track)",
+        description=__doc__,
+    )
+    parser.add_argument("--dataset", help="sequence folder; default: a synthetic row")
+    parser.add_argument("--species", default="sweet_pepper")
+    parser.add_argument("--frames", type=int, default=300)
+    parser.add_argument("--fruits", type=int, default=12)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--repeats", type=int, default=3, help="runs (default 3)")
+    parser.add_argument("--out", default="bench_out/mapper", help="output folder")
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from fruitmap.errors import InvalidArgumentError
+    from fruitmap.evaluation.mapper_benchmark import MapperBenchmark, markdown
+    from fruitmap.synth.pipeline import SynthConfig, generate_sequence
+
+    if args.repeats < 1:
+        raise InvalidArgumentError("--repeats must be >= 1", reason="BAD_ARG")
+    with tempfile.TemporaryDirectory(prefix="fruitmap-bench-mapper-") as tmp:
+        dataset = args.dataset
+        if dataset is None:
+            dataset = Path(tmp) / "row"
+            print(f"synth: {args.frames} frames, {args.fruits} {args.species}, seed {args.seed}")
+            generate_sequence(
+                SynthConfig(
+                    out=dataset,
+                    species=args.species,
+                    n_fruits=args.fruits,
+                    n_frames=args.frames,
+                    seed=args.seed,
+                )
+            )
+        result = MapperBenchmark(dataset, repeats=args.repeats).run()
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    document = {
+        "command": "fruitmap " + " ".join(sys.argv[1:]),
+        "machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} CPUs",
+        "date": datetime.now(UTC).isoformat(timespec="seconds"),
+        "synthetic_row": None if args.dataset else vars(args) | {"func": None},
+        **result.to_dict(),
+    }
+    (out / "mapper.json").write_text(json.dumps(document, indent=2, default=str))
+    table = markdown(result)
+    (out / "mapper.md").write_text(table)
+    print(table)
+    return 0

@@ -1,0 +1,143 @@
+"""The mapper's ingest speed: frames per second of decode + integrate + track, per step.
+
+A 640x480 synthetic row (default 300 frames, 12 fruits) is mapped `repeats` times with no
+completer (completion is not ingest). Per run: wall frames per second of the whole loop
+(decoding the PNGs of the sequence folder included, on a thread one frame ahead, as `fruitmap
+run` does: decode then overlaps the integration), the time of each step per frame, and what
+the map holds at the end (memory of the fruit submaps and of the background per metre of row).
+In the same run, the floor: Open3D's own VoxelBlockGrid integrating the same depth frames at
+1 cm (decoded beforehand; the block lookup and integrate calls only).
+"""
+
+from __future__ import annotations
+
+import statistics
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from fruitmap.mapper.pipeline import STEPS
+
+
+@dataclass
+class IngestRun:
+    fps: float
+    step_ms: dict[str, float]
+    fruits: int
+    fruit_submap_mb: float  # mean memory of one fruit submap
+    background_mb_per_m: float
+    row_length_m: float
+
+
+@dataclass
+class MapperBenchmarkResult:
+    dataset: str
+    frames: int
+    image: str
+    runs: list[IngestRun] = field(default_factory=list)
+    open3d_floor_fps: list[float] = field(default_factory=list)
+
+    @property
+    def median_fps(self) -> float:
+        return statistics.median(run.fps for run in self.runs)
+
+    @property
+    def median_floor_fps(self) -> float:
+        return statistics.median(self.open3d_floor_fps)
+
+    def median_step_ms(self) -> dict[str, float]:
+        return {s: statistics.median(run.step_ms[s] for run in self.runs) for s in STEPS}
+
+    def to_dict(self) -> dict:
+        return asdict(self) | {
+            "median_fps": self.median_fps,
+            "median_open3d_floor_fps": self.median_floor_fps,
+            "median_step_ms": self.median_step_ms(),
+        }
+
+
+class MapperBenchmark:
+    def __init__(self, dataset: str | Path, *, repeats: int = 3, settings=None):
+        self.dataset = Path(dataset)
+        self.repeats = repeats
+        self.settings = settings
+
+    def run(self) -> MapperBenchmarkResult:
+        from fruitmap.sequence import Sequence
+
+        sequence = Sequence(self.dataset)
+        camera = sequence.camera
+        result = MapperBenchmarkResult(
+            str(self.dataset), len(sequence), f"{camera.width}x{camera.height}"
+        )
+        for _ in range(self.repeats):
+            result.runs.append(self._ingest(sequence))
+            result.open3d_floor_fps.append(self._open3d_floor(sequence))
+        return result
+
+    def _ingest(self, sequence) -> IngestRun:
+        from fruitmap.mapper.mapper import Mapper
+        from fruitmap.mapper.pipeline import read_frames
+
+        mapper = Mapper(self.settings)
+        steps = dict.fromkeys(STEPS, 0.0)
+        start = time.perf_counter()
+        for frame, decode_s in read_frames(sequence):
+            steps["decode"] += decode_s
+            report = mapper.integrate(frame)
+            for step in STEPS[1:]:
+                steps[step] += report.timings_s[step]
+        elapsed = time.perf_counter() - start
+        fruits = mapper.fruits()
+        row_length = float(np.ptp(sequence.T_world_camera[:, 0, 3])) or 1.0
+        memory = [s.volume.memory_bytes() for s in fruits]
+        return IngestRun(
+            fps=len(sequence) / elapsed,
+            step_ms={k: 1000.0 * v / len(sequence) for k, v in steps.items()},
+            fruits=len(fruits),
+            fruit_submap_mb=float(np.mean(memory)) / 1e6 if memory else 0.0,
+            background_mb_per_m=mapper.map.background.memory_bytes() / 1e6 / row_length,
+            row_length_m=row_length,
+        )
+
+    def _open3d_floor(self, sequence) -> float:
+        import open3d as o3d
+        import open3d.core as o3c
+
+        K = o3c.Tensor(sequence.camera.K, o3c.float64)
+        depths, extrinsics = [], []
+        for index in range(len(sequence)):
+            frame = sequence[index]
+            depths.append(o3d.t.geometry.Image(o3c.Tensor(frame.depth_m)))
+            extrinsics.append(o3c.Tensor(np.linalg.inv(frame.T_world_camera), o3c.float64))
+        grid = o3d.t.geometry.VoxelBlockGrid(
+            ["tsdf", "weight"], [o3c.float32, o3c.float32], [[1], [1]],
+            voxel_size=0.01, block_resolution=8, block_count=20_000,
+        )  # fmt: skip
+        start = time.perf_counter()
+        for depth, extrinsic in zip(depths, extrinsics, strict=True):
+            blocks = grid.compute_unique_block_coordinates(depth, K, extrinsic, 1.0, 1.3, 3.0)
+            grid.integrate(blocks, depth, K, extrinsic, 1.0, 1.3, 3.0)
+        return len(depths) / (time.perf_counter() - start)
+
+
+def markdown(result: MapperBenchmarkResult) -> str:
+    """The benchmark's table (docs/benchmarks.md keeps the current one)."""
+    steps = result.median_step_ms()
+    runs = result.runs
+    lines = [
+        f"{result.frames} frames {result.image}, {runs[0].fruits} map fruits, "
+        f"{len(runs)} runs (medians)",
+        "",
+        "| ingest fps | Open3D floor fps (1 cm, depth only) | "
+        + " | ".join(f"{s} ms" for s in STEPS)
+        + " | fruit submap MB | background MB per m |",
+        "|---" * (4 + len(STEPS)) + "|",
+        f"| {result.median_fps:.1f} | {result.median_floor_fps:.1f} | "
+        + " | ".join(f"{steps[s]:.2f}" for s in STEPS)
+        + f" | {statistics.median(r.fruit_submap_mb for r in runs):.2f} | "
+        f"{statistics.median(r.background_mb_per_m for r in runs):.1f} |",
+    ]
+    return "\n".join(lines) + "\n"
