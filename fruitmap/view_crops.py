@@ -83,8 +83,36 @@ def _instance_image(sequence, index: int) -> np.ndarray:
     return image
 
 
-def _frame_labels(sequence, instance_id: int, use_groundtruth_ids: bool) -> list[int | None]:
+def _tracked_labels(sequence, fruit_id: int, tracking_file) -> list[int | None]:
+    """Per frame, the label a `fruitmap run` integrated into map fruit `fruit_id`."""
+    import json
+
+    try:
+        fruits = json.loads(Path(tracking_file).read_text())["fruits"]
+        if not isinstance(fruits, dict):
+            raise TypeError("'fruits' is not an object")
+    except (OSError, ValueError, TypeError, KeyError) as error:
+        raise InvalidArgumentError(
+            f"{tracking_file}: not a run's tracking.json ({error!r})", reason="BAD_TRACKING"
+        ) from None
+    if str(fruit_id) not in fruits:
+        raise NotFoundError(
+            f"{tracking_file}: no map fruit {fruit_id}", reason="INSTANCE_NOT_FOUND"
+        )
+    pairs = fruits[str(fruit_id)]
+    labels: list[int | None] = [None] * len(sequence)
+    for frame, label in pairs:
+        if 0 <= int(frame) < len(labels):
+            labels[int(frame)] = int(label)
+    return labels
+
+
+def _frame_labels(
+    sequence, instance_id: int, use_groundtruth_ids: bool, tracking_file=None
+) -> list[int | None]:
     """Per frame, the label whose pixels are the fruit (None where the frame lacks it)."""
+    if tracking_file is not None:
+        return _tracked_labels(sequence, instance_id, tracking_file)
     if not use_groundtruth_ids:
         return [instance_id] * len(sequence)
     groundtruth = sequence.groundtruth
@@ -107,6 +135,7 @@ def views_from_sequence(
     max_views: int = DEFAULT_MAX_VIEWS,
     min_mask_px: int = DEFAULT_MIN_MASK_PX,
     use_groundtruth_ids: bool = False,
+    tracking_file: str | Path | None = None,
 ) -> list[ViewObservation]:
     """Cropped views of the frames of sequence `folder` that saw instance `instance_id`.
 
@@ -115,7 +144,8 @@ def views_from_sequence(
     masks are kept, in frame order. Caveat: a segmenter labels instances per frame, so the same
     fruit may carry different labels in different frames (our synthetic sequences do this); with
     `use_groundtruth_ids` the id is a TRUE fruit id, mapped to each frame's label through
-    groundtruth/frame_labels.json (synthetic data only).
+    groundtruth/frame_labels.json (synthetic data only); with `tracking_file` (a `fruitmap
+    run`'s tracking.json) it is a MAP fruit id, mapped to the label it had in each frame.
     NotFoundError when no frame qualifies.
     """
     from fruitmap.sequence import Sequence
@@ -123,7 +153,7 @@ def views_from_sequence(
     if max_views < 1:
         raise InvalidArgumentError(f"max_views must be >= 1, got {max_views}", reason="BAD_ARG")
     sequence = Sequence(folder)
-    labels = _frame_labels(sequence, instance_id, use_groundtruth_ids)
+    labels = _frame_labels(sequence, instance_id, use_groundtruth_ids, tracking_file)
     counts = []
     for index, label in enumerate(labels):
         if label is not None:
@@ -131,7 +161,7 @@ def views_from_sequence(
             if count >= min_mask_px:
                 counts.append((count, index, label))
     if not counts:
-        what = "fruit id" if use_groundtruth_ids else "instance id"
+        what = "fruit id" if use_groundtruth_ids or tracking_file else "instance id"
         raise NotFoundError(
             f"{folder}: no frame has {min_mask_px}+ pixels of {what} {instance_id}",
             reason="INSTANCE_NOT_FOUND",

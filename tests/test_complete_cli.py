@@ -134,9 +134,25 @@ def test_complete_through_a_server_matches_in_process(files, tmp_path):
     assert remote["iterations"] == local["iterations"]
 
 
+def test_complete_a_map_fruit_with_the_views_its_tracking_names(files, tmp_path):
+    _, _, seq, _ = files
+    tracking = tmp_path / "tracking.json"
+    # Map fruit 7 of a run of SEQ had label 3 in frames 1 and 2 (not in frame 3).
+    tracking.write_text(json.dumps({"fruits": {"7": [[1, 3], [2, 3]]}}))
+    views = ["--views", str(seq), "--instance", "7", "--tracking", str(tracking)]
+    assert _complete(files, tmp_path / "out", *views) == 0
+    assert _check_outputs(tmp_path / "out")["views"] == 2
+
+
 @pytest.mark.parametrize(
     ("extra", "reason"),
     [
+        (["--views", "SEQ", "--instance", "8", "--tracking", "TRACKING"], "INSTANCE_NOT_FOUND"),
+        (["--views", "SEQ", "--instance", "7", "--tracking", "SEQ/camera.json"], "BAD_TRACKING"),
+        (
+            ["--views", "SEQ", "--instance", "7", "--tracking", "TRACKING", "--groundtruth-ids"],
+            "BAD_ARG",
+        ),
         (["--views", "SEQ"], "BAD_ARG"),  # --views without --instance
         (["--views", "SEQ", "--instance", "9"], "INSTANCE_NOT_FOUND"),
         (["--views", "/nonexistent/seq", "--instance", "3"], "SEQUENCE_NOT_FOUND"),
@@ -152,7 +168,9 @@ def test_complete_through_a_server_matches_in_process(files, tmp_path):
 )
 def test_complete_user_errors_exit_1_with_reason(files, tmp_path, capsys, extra, reason):
     _, _, seq, _ = files
-    extra = [str(seq) if value == "SEQ" else value for value in extra]
+    tracking = tmp_path / "tracking.json"
+    tracking.write_text(json.dumps({"fruits": {"7": [[1, 3]]}}))
+    extra = [value.replace("SEQ", str(seq)).replace("TRACKING", str(tracking)) for value in extra]
     assert _complete(files, tmp_path, *extra) == 1
     assert f"[{reason}]" in capsys.readouterr().err
     assert not (tmp_path / "result.json").exists()

@@ -74,3 +74,37 @@ def test_map_params_are_checked(row, tmp_path, capsys):
     assert main([*base, "--map-param", "min_depth_m=2", "--no-completion"]) == 1
     assert "min_depth_m must be below max_depth_m" in capsys.readouterr().err
     assert not (tmp_path / "o").exists()
+
+
+def test_run_with_remote_completers_writes_what_the_embedded_run_writes(row, tmp_path):
+    from fruitmap.completer.prior_store import PriorStore
+    from fruitmap.completer.server import build_completer_server
+    from fruitmap.config import CompleterSettings
+    from fruitmap.evaluation.metrics import chamfer_distance_mm
+
+    servers = [
+        build_completer_server(
+            CompleterSettings(host="127.0.0.1", port=0, grace_s=0.0), PriorStore.load()
+        )[0]
+        for _ in range(2)
+    ]
+    try:
+        addresses = ",".join(f"127.0.0.1:{server.port}" for server in servers)
+        argv = ["run", "--dataset", str(row), "--out", str(tmp_path / "remote")]
+        assert main([*argv, "--completer", addresses, "--workers", "2"]) == 0
+    finally:
+        for server in servers:
+            server.stop(0)
+    # One torch thread, as a worker runs (2 would take another numeric path).
+    local_argv = ["run", "--dataset", str(row), "--out", str(tmp_path / "local")]
+    assert main([*local_argv, "--threads", "1"]) == 0
+    remote = json.loads((tmp_path / "remote" / "fruits.json").read_text())
+    local = json.loads((tmp_path / "local" / "fruits.json").read_text())
+    assert [f["id"] for f in remote] == [f["id"] for f in local]
+    for a, b in zip(remote, local, strict=True):
+        assert a["status"] == b["status"] and a["observations"] == b["observations"]
+        mesh_a = trimesh.load(tmp_path / "remote" / a["mesh"], force="mesh")
+        mesh_b = trimesh.load(tmp_path / "local" / b["mesh"], force="mesh")
+        # The same input either way (the embedded completer takes it through the wire format).
+        np.testing.assert_allclose(a["T_world_object"], b["T_world_object"], atol=1e-5)
+        assert chamfer_distance_mm(mesh_a.sample(3000, seed=0), mesh_b.sample(3000, seed=0)) < 0.1

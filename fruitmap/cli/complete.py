@@ -44,6 +44,12 @@ def register(subparsers) -> None:
         help="--instance is a TRUE fruit id, mapped to per-frame labels by SEQ's ground truth",
     )
     parser.add_argument(
+        "--tracking",
+        metavar="RUN/tracking.json",
+        help="--instance is a MAP fruit id of a `fruitmap run` of SEQ; its tracking.json says "
+        "which label it had in each frame",
+    )
+    parser.add_argument(
         "--preset",
         choices=("default", "paper"),
         default="default",
@@ -147,11 +153,17 @@ def build_input(args):
     if args.views:
         if args.instance is None:
             raise InvalidArgumentError("--views needs --instance ID", reason="BAD_ARG")
+        if args.tracking and args.groundtruth_ids:
+            raise InvalidArgumentError(
+                "--tracking and --groundtruth-ids each say what --instance is: give one",
+                reason="BAD_ARG",
+            )
         views = views_from_sequence(
             args.views,
             args.instance,
             max_views=args.max_views,
             use_groundtruth_ids=args.groundtruth_ids,
+            tracking_file=args.tracking,
         )
     inp = CompletionInput(
         species=args.species,

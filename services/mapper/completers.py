@@ -39,7 +39,11 @@ class InProcessCompleter:
 
     def complete(self, inp: CompletionInput) -> CompletionResult:
         from fruitmap.completer.pipeline import complete
+        from fruitmap.completer.request_codec import input_from_request, request_from_input
 
+        # Through the wire format and back, as a remote worker would take it: the same checks
+        # and the same millimetre depth, so embedded and remote runs complete the same input.
+        inp = input_from_request(request_from_input(inp))
         return complete(inp, self._prior(inp.species), device=self._device)
 
     def close(self) -> None:

@@ -34,10 +34,6 @@ from fruitmap.view_crops import crop_view
 
 # A grey background when a frame comes without colour (the background keeps colour).
 NO_COLOR_GREY = 128
-# The depths a fruit's submap takes from its mask: the mask's median +- this many radius bounds
-# (sweet pepper 8 cm -> 6 cm; strawberry 4 cm -> 3 cm): a fruit's visible side spans about
-# its radius in depth.
-FRUIT_DEPTH_BAND = 0.75
 # A mask within this many pixels of the image border is cut by it (observations.py).
 BORDER_PX = 2
 
@@ -178,8 +174,10 @@ class Mapper:
 
     def _integrate_fruit(self, submap: FruitSubmap, detection, frame, frame_count: int) -> None:
         view = crop_view(frame.K, frame.T_world_camera, frame.depth_m, detection.mask)
-        band_m = FRUIT_DEPTH_BAND * species_info(submap.species).radius_bound_m
-        surface = fruit_surface_pixels(view.mask, view.depth_m, band_m)
+        surface = view.mask
+        if self.settings.fruit_depth_band > 0:
+            band_m = self.settings.fruit_depth_band * species_info(submap.species).radius_bound_m
+            surface = fruit_surface_pixels(view.mask, view.depth_m, band_m)
         masked = np.where(surface, view.depth_m, 0.0).astype(np.float32)
         x0, y0, x1, y1 = detection.box
         height, width = frame.depth_m.shape

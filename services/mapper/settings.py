@@ -38,6 +38,11 @@ class MapSettings(BaseModel):
     proximity_fraction: float = Field(
         0.4, ge=0.0, le=1.0, description="3D re-association reach, of the largest fruit height"
     )
+    # A fruit's submap takes its mask eroded by a pixel and only the depths within this many
+    # species radius bounds of the mask's median (map/fruit_pixels.py); 0 = every mask pixel.
+    fruit_depth_band: float = Field(
+        0.75, ge=0.0, le=10.0, description="depth band of a fruit's pixels, radius bounds"
+    )
     # A new submap only for a mask this large (brief: 400-800 px): a fruit's first sighting at
     # the image border or behind a leaf is a sliver, and slivers are what false positives are.
     min_new_fruit_pixels: int = Field(400, ge=1, description="smallest mask that starts a submap")
@@ -68,6 +73,20 @@ class MapSettings(BaseModel):
     @property
     def depth_range_m(self) -> tuple[float, float]:
         return (self.min_depth_m, self.max_depth_m)
+
+
+def settings_table() -> str:
+    """The markdown table of every setting (docs/mapper.md holds it; a test compares)."""
+    rows = ["| setting | default | range | what |", "|---|---|---|---|"]
+    for name, info in MapSettings.model_fields.items():
+        bounds = []
+        for item in info.metadata:
+            for attribute, sign in (("gt", ">"), ("ge", ">="), ("lt", "<"), ("le", "<=")):
+                value = getattr(item, attribute, None)
+                if value is not None:
+                    bounds.append(f"{sign} {value}")
+        rows.append(f"| `{name}` | {info.default} | {', '.join(bounds)} | {info.description} |")
+    return "\n".join(rows) + "\n"
 
 
 def map_settings(**values: Any) -> MapSettings:
