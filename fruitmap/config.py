@@ -53,9 +53,16 @@ class MapperSettings(ServerSettings):
 
     port: int = Field(50052, ge=0, le=65535)
     completers: list[str] = Field(
-        default_factory=list, description="completer addresses HOST:PORT; empty = in-process"
+        default_factory=list,
+        description="completer addresses HOST:PORT (or one dns:/// name); empty = in-process",
     )
-    checkpoint_dir: str = Field("", description="where sessions are checkpointed; empty = none")
+    data_dir: str = Field("", description="where sessions are checkpointed; empty = nowhere")
+    checkpoint_every_frames: int = Field(50, ge=1, description="frames between checkpoints")
+    max_sessions: int = Field(64, ge=1, description="open sessions at most")
+    completion_workers: int = Field(
+        2, ge=1, le=256, description="completions in flight per session"
+    )
+    device: str = Field("cpu", description="torch device of the in-process completer")
 
 
 class _YamlSection(PydanticBaseSettingsSource):

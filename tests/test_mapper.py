@@ -252,3 +252,22 @@ def test_views_spread_over_directions_and_skip_slivers_cut_by_the_border():
     assert chosen[0].frame_index == 1 and chosen[-1].frame_index == 12
     # With too few whole masks the slivers are used rather than nothing.
     assert len(select_views(records[:2], centre, 3)) == 2
+
+
+def test_a_fruit_whose_request_cannot_be_built_fails_and_the_others_complete(monkeypatch):
+    balls = [Ball((0.0, 0.0, 1.0)), Ball((0.2, 0.0, 1.0), 0.035)]
+    mapper = Mapper(completer=RecordingCompleter())
+    original = Mapper.completion_input
+
+    def failing_for_the_first(self, submap):
+        if submap.fruit_id == 1:
+            raise RuntimeError("no surface")
+        return original(self, submap)
+
+    monkeypatch.setattr(Mapper, "completion_input", failing_for_the_first)
+    _pass(mapper, balls, np.linspace(-0.3, 0.3, 24))
+    assert mapper.close(wait=True, timeout_s=120)
+    mapper.shutdown()
+    first, second = mapper.fruits()
+    assert first.status is FruitStatus.FAILED and "no surface" in first.status_message
+    assert second.status in (FruitStatus.COMPLETED, FruitStatus.IMPLAUSIBLE)

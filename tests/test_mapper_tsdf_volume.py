@@ -265,6 +265,18 @@ def test_an_all_zero_depth_is_a_no_op():
     assert vertices.shape == (0, 3) and faces.shape == (0, 3) and colors.shape == (0, 3)
 
 
+def test_blocks_without_a_surface_seen_often_enough_give_an_empty_mesh():
+    # One frame: every voxel has weight 1, so at min_weight 5 no voxel counts (Open3D's own
+    # extraction raises on a geometry-only grid with blocks and nothing to extract).
+    volume = TsdfVolume(voxel_m=0.003, with_color=False)
+    T_world_camera = _ring_of_cameras(1)[0]
+    volume.integrate(_sphere_depth(K, T_world_camera), K, T_world_camera)
+    assert not volume.is_empty and len(volume.mesh()[1]) > 0
+    vertices, faces, colors = volume.mesh(min_weight=5.0)
+    assert vertices.shape == (0, 3) and faces.shape == (0, 3) and colors is None
+    assert volume.surface_points(min_weight=5.0).shape == (0, 3)
+
+
 def test_valid_pixels_that_miss_open3ds_every_fourth_pixel_still_integrate():
     # Open3D's block lookup samples rows 0, 4, 8...: here only rows 1, 5, 9... hold depth.
     T_world_camera = look_at(np.zeros(3), np.array([0.0, 1.0, 0.0]))

@@ -12,6 +12,7 @@ from fruitmap.completer.server import build_completer_server
 from fruitmap.config import CompleterSettings, MapperSettings
 from fruitmap.mapper.server import build_mapper_server
 from fruitmap.rpc.arrays import ndarray_to_proto
+from fruitmap.rpc.status import error_info_from
 from fruitmap.v1 import completer_pb2, completer_pb2_grpc, mapper_pb2, mapper_pb2_grpc
 
 
@@ -98,12 +99,13 @@ def test_unknown_method_gets_unimplemented(completer_server):
     assert error.value.code() == grpc.StatusCode.UNIMPLEMENTED
 
 
-def test_mapper_rpcs_are_unimplemented_not_faked(mapper_server):
+def test_an_unknown_session_is_not_found_with_its_reason(mapper_server):
     with channel_to(mapper_server) as channel:
         stub = mapper_pb2_grpc.MapperServiceStub(channel)
         with pytest.raises(grpc.RpcError) as error:
-            stub.CreateSession(mapper_pb2.CreateSessionRequest(robot_id="r1"), timeout=5)
-    assert error.value.code() == grpc.StatusCode.UNIMPLEMENTED
+            stub.GetSession(mapper_pb2.GetSessionRequest(session_id="nope"), timeout=5)
+    assert error.value.code() == grpc.StatusCode.NOT_FOUND
+    assert error_info_from(error.value).reason == "UNKNOWN_SESSION"
 
 
 def test_server_info_reports_versions_and_limits(completer_server):

@@ -27,6 +27,7 @@ def register(subparsers) -> None:
     parser.add_argument("--fruits", type=int, default=12)
     parser.add_argument("--threads", type=int, default=2, help="torch threads")
     parser.add_argument("--out", default="bench_out/rows", help="output folder")
+    parser.add_argument("--resume", action="store_true", help="keep the evaluations already in OUT")
     parser.set_defaults(func=run)
 
 
@@ -43,7 +44,12 @@ def run(args: argparse.Namespace) -> int:
         if args.pose_noise > 0:
             specs.append(RowSpec(species, args.drift_seed + 100, args.pose_noise))
     benchmark = RowsBenchmark(
-        args.out, specs, InProcessCompleter(), frames=args.frames, fruits=args.fruits
+        args.out,
+        specs,
+        InProcessCompleter(),
+        frames=args.frames,
+        fruits=args.fruits,
+        resume=args.resume,
     )
     result = benchmark.run()
     out = Path(args.out)

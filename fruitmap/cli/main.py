@@ -16,6 +16,7 @@ COMMAND_MODULES = [
     "fruitmap.cli.serve",
     "fruitmap.cli.complete",
     "fruitmap.cli.run",
+    "fruitmap.cli.stream",
     "fruitmap.cli.bench",
     "fruitmap.cli.synth",
     "fruitmap.cli.demo",

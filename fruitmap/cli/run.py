@@ -44,6 +44,11 @@ def register(subparsers) -> None:
     )
     _common(run)
     run.add_argument(
+        "--mapper",
+        help="a mapper server HOST:PORT: the row goes through it (a session, streamed frames, "
+        "its export) instead of the mapper in this process; its completers are its own",
+    )
+    run.add_argument(
         "--perfect-tracking",
         action="store_true",
         help="associate fruits through the ground truth's labels (synthetic data only)",
@@ -88,6 +93,8 @@ def _completer(args):
 def _run(args: argparse.Namespace) -> int:
     from fruitmap.mapper.pipeline import run_sequence
 
+    if args.mapper:
+        return _run_remote(args)
     settings = _settings(args)
     completer = None if args.no_completion else _completer(args)
     try:
@@ -108,6 +115,40 @@ def _run(args: argparse.Namespace) -> int:
         f"{summary.frames} frames at {summary.ingest_fps:.1f} fps ingest; {summary.fruits} "
         f"fruits ({statuses}); {summary.discarded_candidates} unconfirmed candidates dropped; "
         f"{summary.wall_s:.1f} s in all\nresults: {summary.out / 'fruits.json'}"
+    )
+    return 0
+
+
+def _run_remote(args: argparse.Namespace) -> int:
+    """The row through a mapper server: stream, close (every fruit completed), export, unzip."""
+    import io
+    import zipfile
+    from pathlib import Path
+
+    from fruitmap.cli.stream import stream_sequence
+    from fruitmap.clients.mapper_client import MapperClient
+    from fruitmap.errors import InvalidArgumentError
+    from fruitmap.mapper.settings import parse_map_params
+
+    for flag in ("completer", "perfect_tracking", "no_completion"):
+        if getattr(args, flag):
+            raise InvalidArgumentError(
+                f"--{flag.replace('_', '-')} does not go with --mapper: the mapper server "
+                "decides (fruitmap serve mapper --completer ...)",
+                reason="BAD_ARG",
+            )
+    session_id, summary, seconds = stream_sequence(
+        args.dataset, args.mapper, map_params=parse_map_params(args.map_param), close=True
+    )
+    with MapperClient(args.mapper) as client:
+        archive = client.export_map(session_id)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    zipfile.ZipFile(io.BytesIO(archive)).extractall(out)
+    print(
+        f"session {session_id} on {args.mapper}: {summary.integrated} frames integrated "
+        f"({summary.rejected} rejected) at {summary.integrated / max(seconds, 1e-9):.1f} fps; "
+        f"every fruit completed\nresults: {out / 'fruits.json'}"
     )
     return 0
 

@@ -45,9 +45,18 @@ def register(subparsers) -> None:
         "--completer",
         action="append",
         dest="completers",
-        help="completer address HOST:PORT (repeatable)",
+        help="completer address HOST:PORT (repeatable) or a dns:///NAME:PORT; default: the "
+        "completer in this process",
     )
-    mapper.add_argument("--checkpoint-dir", help="where sessions are checkpointed")
+    mapper.add_argument("--data-dir", help="where sessions are checkpointed (and restored from)")
+    mapper.add_argument(
+        "--checkpoint-every", type=int, dest="checkpoint_every_frames", help="frames (default 50)"
+    )
+    mapper.add_argument("--max-sessions", type=int, help="open sessions at most (default 64)")
+    mapper.add_argument(
+        "--completion-workers", type=int, help="completions in flight per session (default 2)"
+    )
+    mapper.add_argument("--device", help="torch device of the in-process completer")
     mapper.set_defaults(func=_run_mapper)
 
 
@@ -73,8 +82,15 @@ def _run_mapper(args) -> int:
     from fruitmap.config import MapperSettings, load_settings
     from fruitmap.mapper.server import serve
 
-    settings = load_settings(
-        MapperSettings, args.config, **_flags(args, ("completers", "checkpoint_dir"))
+    names = (
+        "completers",
+        "data_dir",
+        "checkpoint_every_frames",
+        "max_sessions",
+        "completion_workers",
+        "device",
     )
+    settings = load_settings(MapperSettings, args.config, **_flags(args, names))
+    logging.getLogger().setLevel(settings.log_level if args.log_level == "INFO" else args.log_level)
     serve(settings)
     return 0

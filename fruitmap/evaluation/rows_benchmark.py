@@ -65,12 +65,14 @@ class RowsBenchmark:
         *,
         frames: int = 300,
         fruits: int = 12,
+        resume: bool = False,
     ):
         self.out = Path(out_dir)
         self.specs = specs
         self.completer = completer
         self.frames = frames
         self.fruits = fruits
+        self.resume = resume
 
     def run(self, progress=print) -> RowsResult:
         from fruitmap.evaluation.row_evaluation import evaluate_row
@@ -80,8 +82,10 @@ class RowsBenchmark:
         for spec in self.specs:
             folder = self.out / spec.name
             sequence = self._synth(spec, folder / "sequence")
-            report = evaluate_row(sequence, folder / "eval", completer=self.completer)
-            fixed = evaluate_row(
+            report = self._evaluated(folder / "eval") or evaluate_row(
+                sequence, folder / "eval", completer=self.completer
+            )
+            fixed = self._evaluated(folder / "eval_fixed_1cm") or evaluate_row(
                 sequence,
                 folder / "eval_fixed_1cm",
                 settings=MapSettings(fruit_voxel_m=0.01),
@@ -106,6 +110,13 @@ class RowsBenchmark:
             )
             progress(f"{spec.name}: done")
         return result
+
+    def _evaluated(self, folder: Path) -> dict | None:
+        """The report of an evaluation already done in OUT (with `resume`), else None."""
+        import json
+
+        path = folder / "report.json"
+        return json.loads(path.read_text()) if self.resume and path.is_file() else None
 
     def _synth(self, spec: RowSpec, folder: Path) -> Path:
         from fruitmap.synth.pipeline import SynthConfig, generate_sequence

@@ -65,6 +65,8 @@ class FruitmapServer:
         if self.port == 0:
             raise OSError(f"could not bind {options.host}:{options.port}")
         self._stopped = threading.Event()
+        self._before_stop: list[Callable[[], None]] = []
+        self._after_stop: list[Callable[[], None]] = []
 
     def _set_health(self, status) -> None:
         for name in ["", *self.service_names]:
@@ -80,6 +82,19 @@ class FruitmapServer:
         self._set_health(health_pb2.HealthCheckResponse.SERVING)
         _log.info("health: SERVING")
 
+    def on_stop(
+        self,
+        before: Callable[[], None] | None = None,
+        after: Callable[[], None] | None = None,
+    ) -> None:
+        """Callbacks of `stop`: `before` once health says NOT_SERVING (end the streams that
+        would hold the grace period: watches), `after` once the last call is done (write
+        state)."""
+        if before is not None:
+            self._before_stop.append(before)
+        if after is not None:
+            self._after_stop.append(after)
+
     def stop(self, grace_s: float | None = None) -> None:
         """NOT_SERVING first, then stop accepting calls and wait up to grace_s for running ones."""
         if self._stopped.is_set():
@@ -87,8 +102,12 @@ class FruitmapServer:
         self._stopped.set()
         grace = self.options.grace_s if grace_s is None else grace_s
         self.health.enter_graceful_shutdown()
+        for callback in self._before_stop:
+            callback()
         _log.info("shutting down (grace %.1f s)", grace)
         self._server.stop(grace).wait()
+        for callback in self._after_stop:
+            callback()
         _log.info("stopped")
 
     def wait_for_termination(self) -> None:

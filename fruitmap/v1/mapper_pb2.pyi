@@ -20,6 +20,7 @@ class FrameStatus(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
     FRAME_STATUS_UNSPECIFIED: _ClassVar[FrameStatus]
     FRAME_STATUS_INTEGRATED: _ClassVar[FrameStatus]
     FRAME_STATUS_REJECTED: _ClassVar[FrameStatus]
+    FRAME_STATUS_DUPLICATE: _ClassVar[FrameStatus]
 
 class FruitStatus(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
     __slots__ = ()
@@ -44,6 +45,7 @@ SESSION_STATE_CLOSED: SessionState
 FRAME_STATUS_UNSPECIFIED: FrameStatus
 FRAME_STATUS_INTEGRATED: FrameStatus
 FRAME_STATUS_REJECTED: FrameStatus
+FRAME_STATUS_DUPLICATE: FrameStatus
 FRUIT_STATUS_UNSPECIFIED: FruitStatus
 FRUIT_STATUS_TRACKING: FruitStatus
 FRUIT_STATUS_FROZEN: FruitStatus
@@ -57,7 +59,14 @@ EXPORT_FORMAT_CSV: ExportFormat
 EXPORT_FORMAT_ZIP: ExportFormat
 
 class Session(_message.Message):
-    __slots__ = ("session_id", "robot_id", "state", "frames_integrated", "fruits_total", "fruits_completed", "fruits_pending", "created_unix_s")
+    __slots__ = ("session_id", "robot_id", "state", "frames_integrated", "fruits_total", "fruits_completed", "fruits_pending", "created_unix_s", "last_frame_index", "fruits_failed", "frames_rejected", "map_settings", "checkpoint_unix_s", "fruits_tracking")
+    class MapSettingsEntry(_message.Message):
+        __slots__ = ("key", "value")
+        KEY_FIELD_NUMBER: _ClassVar[int]
+        VALUE_FIELD_NUMBER: _ClassVar[int]
+        key: str
+        value: str
+        def __init__(self, key: _Optional[str] = ..., value: _Optional[str] = ...) -> None: ...
     SESSION_ID_FIELD_NUMBER: _ClassVar[int]
     ROBOT_ID_FIELD_NUMBER: _ClassVar[int]
     STATE_FIELD_NUMBER: _ClassVar[int]
@@ -66,6 +75,12 @@ class Session(_message.Message):
     FRUITS_COMPLETED_FIELD_NUMBER: _ClassVar[int]
     FRUITS_PENDING_FIELD_NUMBER: _ClassVar[int]
     CREATED_UNIX_S_FIELD_NUMBER: _ClassVar[int]
+    LAST_FRAME_INDEX_FIELD_NUMBER: _ClassVar[int]
+    FRUITS_FAILED_FIELD_NUMBER: _ClassVar[int]
+    FRAMES_REJECTED_FIELD_NUMBER: _ClassVar[int]
+    MAP_SETTINGS_FIELD_NUMBER: _ClassVar[int]
+    CHECKPOINT_UNIX_S_FIELD_NUMBER: _ClassVar[int]
+    FRUITS_TRACKING_FIELD_NUMBER: _ClassVar[int]
     session_id: str
     robot_id: str
     state: SessionState
@@ -74,19 +89,34 @@ class Session(_message.Message):
     fruits_completed: int
     fruits_pending: int
     created_unix_s: float
-    def __init__(self, session_id: _Optional[str] = ..., robot_id: _Optional[str] = ..., state: _Optional[_Union[SessionState, str]] = ..., frames_integrated: _Optional[int] = ..., fruits_total: _Optional[int] = ..., fruits_completed: _Optional[int] = ..., fruits_pending: _Optional[int] = ..., created_unix_s: _Optional[float] = ...) -> None: ...
+    last_frame_index: int
+    fruits_failed: int
+    frames_rejected: int
+    map_settings: _containers.ScalarMap[str, str]
+    checkpoint_unix_s: float
+    fruits_tracking: int
+    def __init__(self, session_id: _Optional[str] = ..., robot_id: _Optional[str] = ..., state: _Optional[_Union[SessionState, str]] = ..., frames_integrated: _Optional[int] = ..., fruits_total: _Optional[int] = ..., fruits_completed: _Optional[int] = ..., fruits_pending: _Optional[int] = ..., created_unix_s: _Optional[float] = ..., last_frame_index: _Optional[int] = ..., fruits_failed: _Optional[int] = ..., frames_rejected: _Optional[int] = ..., map_settings: _Optional[_Mapping[str, str]] = ..., checkpoint_unix_s: _Optional[float] = ..., fruits_tracking: _Optional[int] = ...) -> None: ...
 
 class CreateSessionRequest(_message.Message):
-    __slots__ = ("session_id", "robot_id", "intrinsics", "depth_scale")
+    __slots__ = ("session_id", "robot_id", "intrinsics", "depth_scale", "map_settings")
+    class MapSettingsEntry(_message.Message):
+        __slots__ = ("key", "value")
+        KEY_FIELD_NUMBER: _ClassVar[int]
+        VALUE_FIELD_NUMBER: _ClassVar[int]
+        key: str
+        value: str
+        def __init__(self, key: _Optional[str] = ..., value: _Optional[str] = ...) -> None: ...
     SESSION_ID_FIELD_NUMBER: _ClassVar[int]
     ROBOT_ID_FIELD_NUMBER: _ClassVar[int]
     INTRINSICS_FIELD_NUMBER: _ClassVar[int]
     DEPTH_SCALE_FIELD_NUMBER: _ClassVar[int]
+    MAP_SETTINGS_FIELD_NUMBER: _ClassVar[int]
     session_id: str
     robot_id: str
     intrinsics: _common_pb2.CameraIntrinsics
     depth_scale: float
-    def __init__(self, session_id: _Optional[str] = ..., robot_id: _Optional[str] = ..., intrinsics: _Optional[_Union[_common_pb2.CameraIntrinsics, _Mapping]] = ..., depth_scale: _Optional[float] = ...) -> None: ...
+    map_settings: _containers.ScalarMap[str, str]
+    def __init__(self, session_id: _Optional[str] = ..., robot_id: _Optional[str] = ..., intrinsics: _Optional[_Union[_common_pb2.CameraIntrinsics, _Mapping]] = ..., depth_scale: _Optional[float] = ..., map_settings: _Optional[_Mapping[str, str]] = ...) -> None: ...
 
 class CreateSessionResponse(_message.Message):
     __slots__ = ("session",)
@@ -173,8 +203,16 @@ class StreamFramesRequest(_message.Message):
     frame: Frame
     def __init__(self, session_id: _Optional[str] = ..., frame: _Optional[_Union[Frame, _Mapping]] = ...) -> None: ...
 
+class LabelFruit(_message.Message):
+    __slots__ = ("label", "fruit_id")
+    LABEL_FIELD_NUMBER: _ClassVar[int]
+    FRUIT_ID_FIELD_NUMBER: _ClassVar[int]
+    label: int
+    fruit_id: int
+    def __init__(self, label: _Optional[int] = ..., fruit_id: _Optional[int] = ...) -> None: ...
+
 class StreamFramesResponse(_message.Message):
-    __slots__ = ("frame_index", "status", "message", "fruits_tracked", "new_fruit_ids", "frozen_fruit_ids", "integrate_s")
+    __slots__ = ("frame_index", "status", "message", "fruits_tracked", "new_fruit_ids", "frozen_fruit_ids", "integrate_s", "label_fruits", "reason")
     FRAME_INDEX_FIELD_NUMBER: _ClassVar[int]
     STATUS_FIELD_NUMBER: _ClassVar[int]
     MESSAGE_FIELD_NUMBER: _ClassVar[int]
@@ -182,6 +220,8 @@ class StreamFramesResponse(_message.Message):
     NEW_FRUIT_IDS_FIELD_NUMBER: _ClassVar[int]
     FROZEN_FRUIT_IDS_FIELD_NUMBER: _ClassVar[int]
     INTEGRATE_S_FIELD_NUMBER: _ClassVar[int]
+    LABEL_FRUITS_FIELD_NUMBER: _ClassVar[int]
+    REASON_FIELD_NUMBER: _ClassVar[int]
     frame_index: int
     status: FrameStatus
     message: str
@@ -189,10 +229,12 @@ class StreamFramesResponse(_message.Message):
     new_fruit_ids: _containers.RepeatedScalarFieldContainer[int]
     frozen_fruit_ids: _containers.RepeatedScalarFieldContainer[int]
     integrate_s: float
-    def __init__(self, frame_index: _Optional[int] = ..., status: _Optional[_Union[FrameStatus, str]] = ..., message: _Optional[str] = ..., fruits_tracked: _Optional[int] = ..., new_fruit_ids: _Optional[_Iterable[int]] = ..., frozen_fruit_ids: _Optional[_Iterable[int]] = ..., integrate_s: _Optional[float] = ...) -> None: ...
+    label_fruits: _containers.RepeatedCompositeFieldContainer[LabelFruit]
+    reason: str
+    def __init__(self, frame_index: _Optional[int] = ..., status: _Optional[_Union[FrameStatus, str]] = ..., message: _Optional[str] = ..., fruits_tracked: _Optional[int] = ..., new_fruit_ids: _Optional[_Iterable[int]] = ..., frozen_fruit_ids: _Optional[_Iterable[int]] = ..., integrate_s: _Optional[float] = ..., label_fruits: _Optional[_Iterable[_Union[LabelFruit, _Mapping]]] = ..., reason: _Optional[str] = ...) -> None: ...
 
 class Fruit(_message.Message):
-    __slots__ = ("session_id", "fruit_id", "species", "status", "status_message", "t_world_object", "scale", "latent", "observations", "centre", "mesh")
+    __slots__ = ("session_id", "fruit_id", "species", "status", "status_message", "t_world_object", "scale", "latent", "observations", "centre", "mesh", "observed_fraction", "contradicted_fraction", "points_contradicted_fraction", "iterations", "completion_s", "updated_unix_s")
     SESSION_ID_FIELD_NUMBER: _ClassVar[int]
     FRUIT_ID_FIELD_NUMBER: _ClassVar[int]
     SPECIES_FIELD_NUMBER: _ClassVar[int]
@@ -204,6 +246,12 @@ class Fruit(_message.Message):
     OBSERVATIONS_FIELD_NUMBER: _ClassVar[int]
     CENTRE_FIELD_NUMBER: _ClassVar[int]
     MESH_FIELD_NUMBER: _ClassVar[int]
+    OBSERVED_FRACTION_FIELD_NUMBER: _ClassVar[int]
+    CONTRADICTED_FRACTION_FIELD_NUMBER: _ClassVar[int]
+    POINTS_CONTRADICTED_FRACTION_FIELD_NUMBER: _ClassVar[int]
+    ITERATIONS_FIELD_NUMBER: _ClassVar[int]
+    COMPLETION_S_FIELD_NUMBER: _ClassVar[int]
+    UPDATED_UNIX_S_FIELD_NUMBER: _ClassVar[int]
     session_id: str
     fruit_id: int
     species: str
@@ -215,7 +263,13 @@ class Fruit(_message.Message):
     observations: int
     centre: _common_pb2.Vector3
     mesh: _common_pb2.Mesh
-    def __init__(self, session_id: _Optional[str] = ..., fruit_id: _Optional[int] = ..., species: _Optional[str] = ..., status: _Optional[_Union[FruitStatus, str]] = ..., status_message: _Optional[str] = ..., t_world_object: _Optional[_Union[_common_pb2.Sim3, _Mapping]] = ..., scale: _Optional[float] = ..., latent: _Optional[_Iterable[float]] = ..., observations: _Optional[int] = ..., centre: _Optional[_Union[_common_pb2.Vector3, _Mapping]] = ..., mesh: _Optional[_Union[_common_pb2.Mesh, _Mapping]] = ...) -> None: ...
+    observed_fraction: float
+    contradicted_fraction: float
+    points_contradicted_fraction: float
+    iterations: int
+    completion_s: float
+    updated_unix_s: float
+    def __init__(self, session_id: _Optional[str] = ..., fruit_id: _Optional[int] = ..., species: _Optional[str] = ..., status: _Optional[_Union[FruitStatus, str]] = ..., status_message: _Optional[str] = ..., t_world_object: _Optional[_Union[_common_pb2.Sim3, _Mapping]] = ..., scale: _Optional[float] = ..., latent: _Optional[_Iterable[float]] = ..., observations: _Optional[int] = ..., centre: _Optional[_Union[_common_pb2.Vector3, _Mapping]] = ..., mesh: _Optional[_Union[_common_pb2.Mesh, _Mapping]] = ..., observed_fraction: _Optional[float] = ..., contradicted_fraction: _Optional[float] = ..., points_contradicted_fraction: _Optional[float] = ..., iterations: _Optional[int] = ..., completion_s: _Optional[float] = ..., updated_unix_s: _Optional[float] = ...) -> None: ...
 
 class ListFruitsRequest(_message.Message):
     __slots__ = ("session_id", "page_size", "page_token", "species", "statuses")

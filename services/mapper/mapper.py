@@ -221,13 +221,20 @@ class Mapper:
     def _build_job(self, submap_id: int) -> Job | None:
         with self._lock:
             submap = self.map.submaps.get(submap_id)
-            if submap is None or submap.status is not FruitStatus.FROZEN:
+            # COMPLETING too: a retry after a completer was unreachable.
+            if submap is None or submap.status not in (FruitStatus.FROZEN, FruitStatus.COMPLETING):
                 return None  # tracked again (it will be frozen and queued again) or gone
-            submap.status = FruitStatus.COMPLETING
-            submap.status_message = "completing"
-            job = Job(submap_id, submap.generation, self.completion_input(submap))
+            try:
+                inp = self.completion_input(submap)
+            except Exception as error:  # e.g. a submap without any surface
+                submap.status = FruitStatus.FAILED
+                submap.status_message = f"no completion request: {error!r}"[:1000]
+                inp = None
+            else:
+                submap.status = FruitStatus.COMPLETING
+                submap.status_message = "completing"
         self._notify(submap)
-        return job
+        return None if inp is None else Job(submap_id, submap.generation, inp)
 
     def _on_done(self, job: Job, result, error) -> None:
         with self._lock:
@@ -256,6 +263,24 @@ class Mapper:
         if self._queue is None or not wait:
             return True
         return self._queue.wait_idle(timeout_s)
+
+    def requeue_pending(self) -> int:
+        """Queues every fruit that is frozen or was being completed (after a restore)."""
+        with self._lock:
+            pending = [
+                s
+                for s in self.map.submaps.values()
+                if s.status in (FruitStatus.FROZEN, FruitStatus.COMPLETING)
+            ]
+            for submap in pending:
+                submap.status = FruitStatus.FROZEN
+                if self._queue is not None:
+                    self._queue.submit(submap.submap_id)
+        return len(pending)
+
+    def locked(self):
+        """The map's lock, for a consistent read of several fruits (e.g. a checkpoint)."""
+        return self._lock
 
     def shutdown(self) -> None:
         """Stops the completion workers (after their current fruit)."""

@@ -1,17 +1,31 @@
-"""Builds and runs a mapper server."""
+"""Builds and runs a mapper server: sessions restored from the data directory before SERVING."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 from fruitmap.config import MapperSettings
 from fruitmap.mapper.servicer import MapperServicer
+from fruitmap.mapper.session import RegistrySettings, SessionRegistry
 from fruitmap.rpc.server import FruitmapServer, MiB, ServerOptions
 from fruitmap.v1 import mapper_pb2, mapper_pb2_grpc
 
 SERVICE_NAME = mapper_pb2.DESCRIPTOR.services_by_name["MapperService"].full_name
 
 
-def build_mapper_server(settings: MapperSettings) -> tuple[FruitmapServer, MapperServicer]:
-    """A started mapper server, SERVING once its state is ready."""
+def _completer(settings: MapperSettings):
+    from fruitmap.mapper.completers import InProcessCompleter, RemoteCompleter
+
+    if settings.completers:
+        addresses = settings.completers
+        return RemoteCompleter(addresses[0] if len(addresses) == 1 else addresses)
+    return InProcessCompleter(device=settings.device)
+
+
+def build_mapper_server(
+    settings: MapperSettings, completer=None
+) -> tuple[FruitmapServer, MapperServicer]:
+    """A started mapper server, SERVING once its checkpointed sessions are restored."""
     options = ServerOptions(
         host=settings.host,
         port=settings.port,
@@ -19,12 +33,23 @@ def build_mapper_server(settings: MapperSettings) -> tuple[FruitmapServer, Mappe
         max_workers=settings.max_workers,
         grace_s=settings.grace_s,
     )
-    servicer = MapperServicer()
+    registry = SessionRegistry(
+        RegistrySettings(
+            data_dir=Path(settings.data_dir) if settings.data_dir else None,
+            checkpoint_every_frames=settings.checkpoint_every_frames,
+            max_sessions=settings.max_sessions,
+            completion_workers=settings.completion_workers,
+        ),
+        completer if completer is not None else _completer(settings),
+    )
+    servicer = MapperServicer(registry)
     server = FruitmapServer(
         options,
         lambda s: mapper_pb2_grpc.add_MapperServiceServicer_to_server(servicer, s),
         [SERVICE_NAME],
     ).start()
+    registry.restore()
+    server.on_stop(before=registry.end_watches, after=registry.shutdown)
     server.set_serving()
     return server, servicer
 

@@ -119,7 +119,11 @@ class CompletionQueue:
                     self._condition.notify_all()
 
     def _run(self, submap_id: int) -> None:
-        job = self._build_job(submap_id)
+        try:
+            job = self._build_job(submap_id)
+        except Exception:  # a bug building one request must not stop the worker
+            _log.exception("fruit submap %d: its request could not be built", submap_id)
+            return
         if job is None:
             return
         try:

@@ -102,7 +102,7 @@ class FruitSubmap:
 
         vertices, faces, _ = self.volume.mesh()
         if len(faces) == 0:
-            return self.surface()
+            return self.surface()  # no mesh: what points there are
         mesh = trimesh.Trimesh(vertices, faces, process=False)
         count = max(1, int(mesh.area / spacing_m**2))
         points, _ = trimesh.sample.sample_surface(mesh, count, seed=self.submap_id)

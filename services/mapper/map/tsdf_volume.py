@@ -428,7 +428,13 @@ class TsdfVolume:
         no_colors = np.zeros((0, 3), np.uint8) if self._with_color else None
         if self.is_empty:
             return np.zeros((0, 3)), np.zeros((0, 3), np.int32), no_colors
-        mesh = self._grid.extract_triangle_mesh(float(min_weight) - 0.5)
+        try:
+            mesh = self._grid.extract_triangle_mesh(float(min_weight) - 0.5)
+        except RuntimeError:
+            # Open3D raises when a geometry-only grid has blocks but no surface in them.
+            if len(self.surface_points(min_weight=min_weight)) == 0:
+                return np.zeros((0, 3)), np.zeros((0, 3), np.int32), no_colors
+            raise
         if "positions" not in mesh.vertex or "indices" not in mesh.triangle:
             return np.zeros((0, 3)), np.zeros((0, 3), np.int32), no_colors
         vertices = mesh.vertex.positions.cpu().numpy().astype(np.float64)
