@@ -138,14 +138,12 @@ def test_sim3_accepts_scaled_rotations_only():
 
 def test_paper_preset_survives_the_wire_format():
     """Every preset override travels in CompletionParameters and comes back unchanged."""
-    import dataclasses
-
+    from fruitmap.completer.parameters import PRESETS
     from fruitmap.completer.request_codec import params_from_proto, params_to_proto
-    from fruitmap.completer.types import PRESETS, CompletionParams
 
-    for name, overrides in PRESETS.items():
-        params = CompletionParams(**overrides, rotation_hypotheses=7)
-        params.relative_decrease_tolerance = 0.01
+    for name, preset in PRESETS.items():
+        params = preset.updated(rotation_hypotheses=7, relative_decrease_tolerance=0.01)
         back = params_from_proto(params_to_proto(params))
-        assert dataclasses.asdict(back) == dataclasses.asdict(params), name
-    assert PRESETS["paper"]["foreground_pixels"] == 300
+        assert back.overrides() == params.overrides(), name
+        assert back == params, name
+    assert PRESETS["paper"].foreground_pixels == 300

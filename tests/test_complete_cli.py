@@ -88,7 +88,7 @@ def test_complete_points_only(files, tmp_path):
     assert result["parameters"]["foreground_pixels"] == 100  # the default preset
     # Unset fields are recorded with the species' defaults they took, not as null.
     defaults = species_info(result["species"]).completer_defaults
-    assert result["parameters"]["latent_weight"] == defaults["latent_weight"]
+    assert result["parameters"]["latent_weight"] == defaults.latent_weight
 
 
 def test_complete_paper_preset_is_recorded(files, tmp_path):

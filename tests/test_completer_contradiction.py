@@ -71,7 +71,7 @@ def test_a_shape_the_prior_cannot_fit_is_reported_implausible(capsule_case):
     assert REASON in result.status_message
 
     # The threshold is the caller's: at 1 the check never fires (the mesh is the same).
-    params = dataclasses.replace(CompletionParams(), max_contradicted_excess=1.0)
+    params = CompletionParams(max_contradicted_excess=1.0)
     relaxed = complete(dataclasses.replace(_wire(capsule_case.inp), params=params), prior)
     assert REASON not in relaxed.status_message
     assert relaxed.contradicted_fraction == pytest.approx(result.contradicted_fraction)

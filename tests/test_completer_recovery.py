@@ -124,7 +124,10 @@ def test_a_given_start_pose_replaces_the_hypotheses(prior, scene) -> None:
     T_world_object, _, points, views = scene
     start = sim3.from_parts(1.0, so3.exp([0.0, 0.3, 0.0]), T_world_object[:3, 3] + 0.004)
     result = complete(
-        CompletionInput("sweet_pepper", points, views, _params(max_iterations=0)),
+        # 0 iterations is below the API's range (model_copy does not validate): in-process only.
+        CompletionInput(
+            "sweet_pepper", points, views, _params().model_copy(update={"max_iterations": 0})
+        ),
         prior,
         start_T_world_object=start,
     )

@@ -55,7 +55,7 @@ def mostly_unseen():
 
 
 def _with(inp, **overrides):
-    return dataclasses.replace(inp, params=dataclasses.replace(CompletionParams(), **overrides))
+    return dataclasses.replace(inp, params=CompletionParams(**overrides))
 
 
 def _cost(result) -> float:

@@ -27,13 +27,13 @@ from pathlib import Path
 
 import numpy as np
 
-from fruitmap.completer.types import PRESETS
+from fruitmap.completer.parameters import PRESETS
 
 # name -> CompletionParams overrides; the full method, the paper's exact sampling and latent
 # weight, and the paper's Table IV rows.
 VARIANTS: dict[str, dict[str, bool | int | float]] = {
     "full": {},
-    "paper": PRESETS["paper"],
+    "paper": PRESETS["paper"].overrides(),
     "points_only": {"use_depth_term": False, "use_mask_term": False},
     "no_depth": {"use_depth_term": False},
     "no_mask": {"use_mask_term": False},
@@ -142,8 +142,7 @@ def _run_one(case, overrides: dict, run) -> tuple[dict, object | None]:
 
     from fruitmap.errors import FruitmapError
 
-    params = dataclasses.replace(case.inp.params, **overrides)
-    inp = dataclasses.replace(case.inp, params=params)
+    inp = dataclasses.replace(case.inp, params=case.inp.params.updated(**overrides))
     start = time.perf_counter()
     try:
         result = run(inp)

@@ -11,7 +11,6 @@ listed in docs/completer.md.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import time
 from pathlib import Path
@@ -79,7 +78,7 @@ def register(subparsers) -> None:
 
 def parse_param(text: str) -> tuple[str, float | int | bool]:
     """`NAME=VALUE` of `--param` as (name, typed value); unknown names and bad values are
-    InvalidArgumentError (BAD_ARG). Ranges are checked later, by the request codec."""
+    InvalidArgumentError (BAD_ARG). Ranges are checked with the others (BAD_PARAMETER)."""
     from fruitmap.completer.request_codec import OVERRIDABLE_PARAMETERS
     from fruitmap.errors import InvalidArgumentError
 
@@ -126,20 +125,19 @@ def read_points(path: str | Path) -> np.ndarray:
 
 
 def _params(args):
-    from fruitmap.completer.types import PRESETS, CompletionParams
+    """The request's parameters: the preset, then the flags, then `--param` (which wins)."""
+    from fruitmap.completer.parameters import PRESETS, checked_params
 
-    params = CompletionParams(**PRESETS[args.preset])
+    overrides = PRESETS[args.preset].overrides()
     if args.max_iterations is not None:
-        params.max_iterations = args.max_iterations
+        overrides["max_iterations"] = args.max_iterations
     if args.mesh_resolution_m is not None:
-        params.mesh_resolution_m = args.mesh_resolution_m
+        overrides["mesh_resolution_m"] = args.mesh_resolution_m
     for term in ("surface", "depth", "mask", "latent"):
         if getattr(args, f"no_{term}_term"):
-            setattr(params, f"use_{term}_term", False)
-    for text in args.param:  # last, so an explicit --param wins over the flags above
-        name, value = parse_param(text)
-        setattr(params, name, value)
-    return params
+            overrides[f"use_{term}_term"] = False
+    overrides.update(parse_param(text) for text in args.param)
+    return checked_params(overrides)
 
 
 def build_input(args):
@@ -227,7 +225,7 @@ def result_json(result, *, time_s: float, server: str | None, device: str, inp) 
         "device": None if server else device,
         # What the completion used, with the species' defaults filled in for unset fields (a
         # remote worker of the same version applies the same values).
-        "parameters": dataclasses.asdict(resolved_params(inp.species, inp.params)),
+        "parameters": resolved_params(inp.species, inp.params).model_dump(),
     }
 
 

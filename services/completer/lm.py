@@ -148,51 +148,44 @@ def solve(
             delta = None
         iteration += 1
         damping_history.append(damping)
-        if delta is None or not np.all(np.isfinite(delta)):
-            damping *= nu
-            nu *= 2.0
-            continue
-        candidate = problem.retract(state, delta)
+        solved = delta is not None and bool(np.all(np.isfinite(delta)))
+        candidate = problem.retract(state, delta) if solved else None
         admissible = getattr(problem, "admissible", None)
-        if admissible is not None and not admissible(candidate):
-            # A bound on the parameters (e.g. a plausible scale): treat like a cost increase.
-            damping *= nu
-            nu *= 2.0
-            if damping > settings.max_damping:
-                status = LmStatus.NO_DESCENT
-                break
-            continue
-        candidate_lin = problem.evaluate(candidate)
-        evaluations += 1
-        candidate_cost, _ = _cost(candidate_lin, valid, robust)
-        # Predicted decrease of the quadratic model of cost/2 (Madsen et al., Eq. 3.10).
-        predicted = -float(delta @ g) - 0.5 * float(delta @ H @ delta)
-        actual = 0.5 * (cost - candidate_cost)
-        if actual > 0.0 and predicted > 0.0:
-            gain = actual / predicted
-            damping *= max(1.0 / 3.0, 1.0 - (2.0 * gain - 1.0) ** 3)
-            nu = 2.0
-            accepted += 1
-            previous_state = state
-            state = candidate
-            if problem.refresh(state):
-                candidate_lin = problem.evaluate(state)
-                evaluations += 1
-            lin = candidate_lin
-            if actual <= 0.5 * settings.relative_decrease_tolerance * cost:
-                status = LmStatus.CONVERGED_COST
-                break
-            if problem.step_is_small(previous_state, state):
-                status = LmStatus.CONVERGED_STEP
-                break
-            if iteration < settings.max_iterations:
-                lin = problem.linearise(lin)
-        else:
-            damping *= nu
-            nu *= 2.0
-            if damping > settings.max_damping:
-                status = LmStatus.NO_DESCENT
-                break
+        if candidate is not None and (admissible is None or admissible(candidate)):
+            candidate_lin = problem.evaluate(candidate)
+            evaluations += 1
+            candidate_cost, _ = _cost(candidate_lin, valid, robust)
+            # Predicted decrease of the quadratic model of cost/2 (Madsen et al., Eq. 3.10).
+            predicted = -float(delta @ g) - 0.5 * float(delta @ H @ delta)
+            actual = 0.5 * (cost - candidate_cost)
+            if actual > 0.0 and predicted > 0.0:
+                gain = actual / predicted
+                damping *= max(1.0 / 3.0, 1.0 - (2.0 * gain - 1.0) ** 3)
+                nu = 2.0
+                accepted += 1
+                previous_state = state
+                state = candidate
+                if problem.refresh(state):
+                    candidate_lin = problem.evaluate(state)
+                    evaluations += 1
+                lin = candidate_lin
+                if actual <= 0.5 * settings.relative_decrease_tolerance * cost:
+                    status = LmStatus.CONVERGED_COST
+                    break
+                if problem.step_is_small(previous_state, state):
+                    status = LmStatus.CONVERGED_STEP
+                    break
+                if iteration < settings.max_iterations:
+                    lin = problem.linearise(lin)
+                continue
+        # Rejected: no finite step (a singular system), a step outside the admissible region (a
+        # bound on the parameters, e.g. a plausible scale), or no decrease. Damp more; damping
+        # that runs away means no step lowers the cost (a singular system is retried instead).
+        damping *= nu
+        nu *= 2.0
+        if solved and damping > settings.max_damping:
+            status = LmStatus.NO_DESCENT
+            break
     robust = iteration >= settings.huber_start_iteration
     valid = np.concatenate([term.valid for term in lin.terms])
     cost, term_costs = _cost(lin, valid, robust)

@@ -1,14 +1,19 @@
-"""Complete one fruit: initialise, fit shape and Sim(3) pose by LM, check, mesh.
+"""Complete one fruit: initialise, fit shape and Sim(3) pose by LM, restart, mesh, check.
 
 `complete` is the completer's single entry point (the gRPC servicer, the CLI and the benchmark
 call it). It trusts its input to be well formed (the request codec validates) and raises
 FittingError when the data cannot give a fit (e.g. no point cluster survives the clean-up).
+The steps follow the paper's Sec. III-C; docs/completer.md describes each.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from functools import cached_property
+from typing import Any
 
 import numpy as np
 
@@ -16,6 +21,7 @@ from fruitmap.completer import lm, plausibility
 from fruitmap.completer.coverage import observed_fraction
 from fruitmap.completer.decoding import evaluate_sdf_values
 from fruitmap.completer.initialisation import (
+    InitialGuess,
     at_submap_density,
     initial_guess,
     mean_shape_extent,
@@ -41,98 +47,19 @@ from fruitmap.errors import FittingError
 from fruitmap.geometry import sim3
 from fruitmap.species import species_info
 
+# A few hundred points are enough to rank the rotation hypotheses.
 HYPOTHESIS_POINTS = 500
-
-
-def _decoder_on(prior, device: str):
-    import torch
-
-    from fruitmap.torch_device import checked_device
-
-    checked_device(device)
-    decoder = prior.decoder
-    if next(decoder.parameters()).device != torch.device(device):
-        decoder.to(device)
-    return decoder
-
-
-def _surface_blocks(points: np.ndarray, params: CompletionParams, latent_size: int) -> list:
-    blocks: list = [
-        SurfaceBlock(points, weight=params.surface_weight, huber_m=params.surface_huber_m)
-    ]
-    if params.use_latent_term:
-        blocks.append(LatentBlock(latent_size, weight=params.latent_weight))
-    return blocks
-
-
-def _admissible_region(decoder, guess, prior, bounds: plausibility.PlausibilityBounds):
-    """States the solver may visit: scale within the plausible range widened by 25 %, centre
-    within 0.75 R s of the initial centre, and a latent whose shape still contains a quarter of
-    64 points inside the mean shape (it has not collapsed). Without these a points-only fit of a
-    shell seen from one side can run away (scale -> large, the surface flattening onto the
-    points), and a weak prior can step to a latent without any surface."""
-    low, high = bounds.scale_range
-    scale0, _, _ = sim3.split(guess.T_world_object)
-    centre0 = guess.T_world_object[:3, 3]
-    reach = 0.75 * prior.radius_bound_m * scale0
-    probes = mean_shape_extent(prior).inside_points
-
-    def admissible(state: FitState) -> bool:
-        T_world_object = sim3.inverse(state.T_object_world)
-        scale = float(np.linalg.det(T_world_object[:3, :3])) ** (1.0 / 3.0)
-        moved = float(np.linalg.norm(T_world_object[:3, 3] - centre0))
-        if not (0.75 * low <= scale <= 1.25 * high and moved <= reach):
-            return False
-        inside = evaluate_sdf_values(decoder, probes, state.latent) < 0.0
-        return bool(inside.mean() >= 0.25)
-
-    return admissible
-
-
-def _box_start(guess, prior, R_world_object: np.ndarray) -> FitState:
-    """Rotation `R_world_object` about the box-based centre, with the box-based scale and the
-    mean latent."""
-    scale, _, _ = sim3.split(guess.T_world_object)
-    mean = mean_shape_extent(prior)
-    centre = guess.T_world_object[:3, 3] + scale * mean.centre
-    T_world_object = pose_at(centre, scale, R_world_object, mean)
-    return FitState(sim3.inverse(T_world_object), guess.latent.copy())
-
-
-def _rotation_starts(guess, prior, count: int, tilt_deg: float) -> list[FitState]:
-    """Upright and `count - 1` tilted box-based starts: those of the hypotheses and restarts."""
-    return [
-        _box_start(guess, prior, R) for R in tilt_hypotheses(guess.view_direction, count, tilt_deg)
-    ]
-
-
-def _best_hypothesis(
-    decoder, guess, prior, points: np.ndarray, params: CompletionParams, stop_check, admissible
-) -> FitState:
-    """Fit each rotation hypothesis for a few points-only iterations; keep the lowest cost."""
-    start = FitState(sim3.inverse(guess.T_world_object), guess.latent.copy())
-    count = params.rotation_hypotheses
-    if count <= 1 or params.hypothesis_iterations <= 0:
-        return start
-    # A few hundred points are enough to rank the hypotheses.
-    subset = points[:: max(1, len(points) // HYPOTHESIS_POINTS)]
-    problem = CompletionProblem(
-        decoder, _surface_blocks(subset, params, prior.latent_size), admissible=admissible
-    )
-    settings = lm.LmSettings(
-        initial_damping=params.damping,
-        max_iterations=params.hypothesis_iterations,
-        huber_start_iteration=0,
-    )
-    best, best_cost = start, np.inf
-    for state in _rotation_starts(guess, prior, count, params.hypothesis_tilt_deg):
-        result = lm.solve(problem, state, settings, stop_check)
-        if result.cost < best_cost:
-            best, best_cost = result.state, result.cost
-    # Only the rotation is taken from the short fit; centre, scale and latent restart from the
-    # box-based guess so that the full fit starts from the same place for every hypothesis.
-    _, R_best, _ = sim3.split(sim3.inverse(best.T_object_world))
-    return _box_start(guess, prior, R_best)
+# The admissible region of the solver (decision 017): scale within the plausible range widened
+# by these factors, centre within ADMISSIBLE_REACH x R s of the initial centre, and at least
+# ADMISSIBLE_INSIDE of the probe points inside the mean shape still inside the shape. Without it
+# a points-only fit of a shell seen from one side can run away (scale -> large, the surface
+# flattening onto the points), and a weak prior can step to a latent without any surface.
+ADMISSIBLE_SCALE_FACTORS = (0.75, 1.25)
+ADMISSIBLE_REACH = 0.75
+ADMISSIBLE_INSIDE = 0.25
+# Beyond this many mean-shape radii the SDF is > 1 cm = 10 sigma for any plausible latent: free
+# space, not worth decoding along a ray.
+DECODE_RADIUS_FACTOR = 1.3
 
 
 def complete(
@@ -147,13 +74,12 @@ def complete(
 
     `start_T_world_object` (optional) replaces the rotation hypotheses: the joint fit starts
     from that pose with the mean latent (e.g. a pose known from an earlier completion, or the
-    true pose in a diagnostic). The point clean-up, the admissible region and the refit from
-    the hanging pose are unchanged.
+    true pose in a diagnostic), and is not restarted. The point clean-up, the admissible region
+    and the refit from the hanging pose are unchanged.
     """
     # The solver's matrices are small (a few thousand rows x 39): a multi-threaded BLAS only
-    # adds synchronisation, which on a busy 2-core machine cost up to 100x (measured: 8000 x 39
-    # normal equations 360 ms with OpenBLAS threads vs 3 ms with one). The decoder's torch
-    # threads are not affected (torch does not use numpy's OpenBLAS).
+    # adds synchronisation, which on a busy 2-core machine cost up to 100x (decision 020). The
+    # decoder's torch threads are not affected (torch does not use numpy's OpenBLAS).
     from threadpoolctl import threadpool_limits
 
     with threadpool_limits(limits=1, user_api="blas"):
@@ -163,10 +89,97 @@ def complete(
 
 
 def resolved_params(species: str, params: CompletionParams) -> CompletionParams:
-    """`params` with every field the request left unset (None) set to the species' default."""
-    defaults = species_info(species).completer_defaults
-    unset = {name: value for name, value in defaults.items() if getattr(params, name) is None}
-    return dataclasses.replace(params, **unset)
+    """The parameters a completion of `species` uses: the fields `params` sets, over the
+    species' own settings, over the defaults."""
+    # Both sides were validated when they were made; a copy keeps what a diagnostic may set
+    # in-process below the API's range (e.g. max_iterations=0 in the tests).
+    return species_info(species).completer_defaults.model_copy(update=params.overrides())
+
+
+def rotation_start_poses(inp: CompletionInput, prior, count: int) -> list[np.ndarray]:
+    """T_world_object of the `count` rotation starts that the completion of `inp` would use
+    (hypotheses and restarts), for diagnostics that fit from each of them."""
+    fruit = _Fruit.of(inp, prior, device=None)
+    guess, _ = _initial_guess(inp, prior, fruit.params, fruit.bounds, fruit.rng)
+    starts = _rotation_starts(guess, prior, count, fruit.params.hypothesis_tilt_deg)
+    return [state.T_world_object for state in starts]
+
+
+class StepTimer:
+    """Wall time per named step since the timer was made; a step may run several times."""
+
+    def __init__(self) -> None:
+        self._started = time.perf_counter()
+        self.seconds: dict[str, float] = {}
+
+    @contextmanager
+    def step(self, name: str) -> Iterator[None]:
+        started = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.seconds[name] = self.seconds.get(name, 0.0) + time.perf_counter() - started
+
+    def total_s(self) -> float:
+        return time.perf_counter() - self._started
+
+
+@dataclass
+class _Fruit:
+    """What one completion works with: the species, the prior and its decoder on the device,
+    the resolved parameters and the seeded random draws."""
+
+    species: str
+    prior: Any
+    decoder: Any
+    params: CompletionParams
+    rng: np.random.Generator
+
+    @classmethod
+    def of(cls, inp: CompletionInput, prior, device: str | None) -> _Fruit:
+        """The completion of `inp` with `prior`, its decoder moved to `device` (None: left)."""
+        params = resolved_params(inp.species, inp.params)
+        decoder = prior.decoder if device is None else _decoder_on(prior, device)
+        return cls(inp.species, prior, decoder, params, np.random.default_rng(params.seed))
+
+    @cached_property
+    def bounds(self) -> plausibility.PlausibilityBounds:
+        """The species' plausible scale and tilt under this prior (decision 017)."""
+        height_range_m = species_info(self.species).height_range_m
+        return plausibility.bounds_for(height_range_m, mean_shape_extent(self.prior).height_m)
+
+
+@dataclass
+class _Start:
+    """The initialisation: cleaned points and box-based guess, the surface term's points, the
+    share of the points the views contradict, the admissible region and the start state."""
+
+    guess: InitialGuess
+    surface_points: np.ndarray
+    points_contradicted: float
+    admissible: Callable[[FitState], bool]
+    state: FitState
+
+
+@dataclass
+class _Mesh:
+    """The completed surface in the world and the share of it the points cover."""
+
+    vertices_world: np.ndarray  # (V, 3) float32
+    faces: np.ndarray  # (F, 3) int32
+    observed_fraction: float
+
+
+@dataclass
+class _Solver:
+    """The joint problem of one completion with its LM settings: fits from any start."""
+
+    problem: CompletionProblem
+    settings: lm.LmSettings
+    stop_check: StopCheck | None
+
+    def fit(self, state: FitState) -> lm.LmResult:
+        return lm.solve(self.problem, state, self.settings, self.stop_check)
 
 
 def _complete(
@@ -177,159 +190,39 @@ def _complete(
     device: str,
     start: np.ndarray | None = None,
 ) -> CompletionResult:
-    t_start = time.perf_counter()
-    info = species_info(inp.species)
-    params = resolved_params(inp.species, inp.params)
-    decoder = _decoder_on(prior, device)
-    resolution = params.mesh_resolution_m or info.mesh_resolution_m
-    check_resolution(prior.radius_bound_m, resolution)  # before the fit, not after it
-    rng = np.random.default_rng(params.seed)
-    uses_views = bool(inp.views) and (params.use_depth_term or params.use_mask_term)
-    if not (params.use_surface_term or params.use_latent_term or uses_views):
-        raise FittingError(
-            "every loss term is switched off (or only rendering terms without views)",
-            reason="NO_TERMS",
-        )
-
-    # 1. Initialisation: cleaned points, box-based pose, mean latent, rotation hypotheses.
-    bounds = plausibility.bounds_for(info.height_range_m, mean_shape_extent(prior).height_m)
-    guess, points_contradicted = _initial_guess(inp, prior, params, bounds, rng)
-    points = guess.points_world
-    if len(points) > params.surface_points:
-        points = points[rng.choice(len(points), params.surface_points, replace=False)]
-    admissible = _admissible_region(decoder, guess, prior, bounds)
-    if start is None:
-        state = _best_hypothesis(decoder, guess, prior, points, params, stop_check, admissible)
-    else:
-        state = FitState(sim3.inverse(np.asarray(start, dtype=np.float64)), guess.latent.copy())
-    t_initialised = time.perf_counter()
-
-    # 2. Joint optimisation of pose and latent (paper Sec. III-C).
-    blocks: list = []
-    if params.use_surface_term:
-        blocks.append(
-            SurfaceBlock(points, weight=params.surface_weight, huber_m=params.surface_huber_m)
-        )
-    render_block = None
-    if inp.views and (params.use_depth_term or params.use_mask_term):
-        rays = sample_rays(
-            inp.views,
-            foreground_pixels=params.foreground_pixels,
-            background_pixels=params.background_pixels,
-            padding_px=params.background_padding_px,
-            rng=rng,
-        )
-        if len(rays):
-            render_block = RenderBlock(
-                rays,
-                samples_per_ray=params.ray_samples,
-                radius_bound_m=prior.radius_bound_m,
-                clamp_distance_m=prior.clamp_distance_m,
-                surface_noise_m=params.surface_noise_m,
-                occlusion_threshold_m=params.occlusion_threshold_m,
-                depth_weight=params.depth_weight,
-                mask_weight=params.mask_weight,
-                depth_huber_m=params.depth_huber_m,
-                use_depth=params.use_depth_term,
-                use_mask=params.use_mask_term,
-                # Beyond 1.3 x the mean shape's radius the SDF is > 1 cm = 10 sigma for any
-                # plausible latent: free space, not worth decoding.
-                decode_radius_m=min(prior.radius_bound_m, 1.3 * mean_shape_extent(prior).radius_m),
-            )
-            render_block.set_sampling(state)
-            blocks.append(render_block)
-    if params.use_latent_term:
-        blocks.append(LatentBlock(prior.latent_size, weight=params.latent_weight))
-    problem = CompletionProblem(decoder, blocks, admissible=admissible)
-    settings = lm.LmSettings(
-        initial_damping=params.damping,
-        max_iterations=params.max_iterations,
-        huber_start_iteration=params.huber_start_iteration,
-        relative_decrease_tolerance=params.relative_decrease_tolerance,
+    timer = StepTimer()
+    with timer.step("initialise"):
+        fruit = _Fruit.of(inp, prior, device)
+        initial = _initialise(inp, fruit, start, stop_check)
+    with timer.step("fit"):
+        solver = _joint_solver(inp, fruit, initial, stop_check)
+        fit, refit_note = _fit(solver, initial, fruit.bounds)
+    with timer.step("mesh"):
+        if stop_check is not None:
+            stop_check()  # the mesh costs about one more iteration: not for a request gone
+        mesh = _mesh(fruit, fit.state, initial.guess)
+    with timer.step("restarts"):
+        restarts_allowed = start is None
+        fit, mesh, restart_note = _restart(solver, fit, mesh, fruit, initial, restarts_allowed)
+    with timer.step("check"):
+        contradicted = contradicted_fraction(mesh.vertices_world, inp.views)
+    status, message = _status(
+        fit, fruit, contradicted, initial.points_contradicted, refit_note + restart_note
     )
-    fit = lm.solve(problem, state, settings, stop_check)
-    # 3. An implausible fit from a tilted hypothesis is refitted once from the hanging pose.
-    retry_note = ""
-    upright = FitState(sim3.inverse(guess.T_world_object), guess.latent.copy())
-    first_reasons = plausibility.check(sim3.inverse(fit.state.T_object_world), bounds)
-    if first_reasons and not np.allclose(state.T_object_world, upright.T_object_world):
-        # A partial cap of points fits a flipped fruit about as well (two of three flipped
-        # benchmark strawberries: final costs within 3 %), and the short hypothesis fits can
-        # start that flip. On an implausible result, refit once from the hanging pose (the
-        # reference's initialisation) and keep the refit if it is plausible.
-        retry = lm.solve(problem, upright, settings, stop_check)  # solve re-places the rays
-        if not plausibility.check(sim3.inverse(retry.state.T_object_world), bounds):
-            fit = retry
-            retry_note = (
-                "; refitted from upright after an implausible fit ("
-                + "; ".join(first_reasons)
-                + ")"
-            )
-    t_optimised = time.perf_counter()
-    if stop_check is not None:
-        stop_check()  # the mesh costs about one more iteration: not for a request already gone
+    return _result(inp, fit, mesh, status, message, timer, contradicted, initial)
 
-    # 4. The mesh in the world frame, and how much of it the points cover.
-    vertices_world, faces = _world_mesh(decoder, fit.state, prior, resolution)
-    coverage = observed_fraction(vertices_world, guess.points_world)
-    t_meshed = time.perf_counter()
 
-    # 5. A mostly unseen fruit: refit from several rotations, keep the lowest-cost plausible
-    # fit (docs/completer.md, "Restarts of mostly unseen fruits"). Not for a given start pose.
-    restart_s, restart_note = 0.0, ""
-    if start is None and params.restart_rotations > 0 and coverage < params.restart_below_coverage:
-        t_restart = time.perf_counter()
-        starts = _rotation_starts(
-            guess, prior, params.restart_rotations, params.hypothesis_tilt_deg
-        )
-        candidates = [fit] + [lm.solve(problem, state, settings, stop_check) for state in starts]
-        kept = _lowest_cost_plausible(candidates, bounds)
-        restart_note = (
-            f"; observed fraction {coverage:.2f} < {params.restart_below_coverage:g}: refitted "
-            f"from {len(starts)} rotations, kept "
-            + ("the first fit" if kept == 0 else f"rotation {kept - 1} (0 = upright)")
-        )
-        if kept != 0:
-            fit = candidates[kept]
-            if stop_check is not None:
-                stop_check()
-            vertices_world, faces = _world_mesh(decoder, fit.state, prior, resolution)
-            coverage = observed_fraction(vertices_world, guess.points_world)
-        restart_s = time.perf_counter() - t_restart
-
-    # 6. Plausibility of the kept fit, reported as the status: its pose, and whether the views
-    # rule out more of its surface than of its own points (a shape the prior could not bend to
-    # the fruit; pose errors raise both shares alike).
-    t_check = time.perf_counter()
-    contradicted = contradicted_fraction(vertices_world, inp.views)
-    t_end = time.perf_counter()
-    T_world_object = sim3.inverse(fit.state.T_object_world)
+def _result(inp, fit, mesh: _Mesh, status, message: str, timer: StepTimer, contradicted, initial):
+    seconds = timer.seconds
+    T_world_object = fit.state.T_world_object
     scale, _, _ = sim3.split(T_world_object)
-    reasons = plausibility.check(T_world_object, bounds)
-    if contradicted - points_contradicted > params.max_contradicted_excess:
-        reasons.append(
-            f"the views rule out {100 * contradicted:.0f} % of the completed surface against "
-            f"{100 * points_contradicted:.0f} % of the points (more than "
-            f"{100 * params.max_contradicted_excess:g} points more): the shape does not fit what "
-            "was seen"
-        )
-    if reasons:
-        status = CompletionStatus.IMPLAUSIBLE
-    elif fit.status.converged:
-        status = CompletionStatus.CONVERGED
-    else:
-        status = CompletionStatus.MAX_ITERATIONS
-    message = f"LM {fit.status.value} after {fit.iterations} iterations{retry_note}{restart_note}"
-    if reasons:
-        message += "; implausible: " + "; ".join(reasons)
-    optimise_s = t_optimised - t_initialised + restart_s  # the restarts' meshing included
     return CompletionResult(
         species=inp.species,
         T_world_object=T_world_object,
         scale=float(scale),
         latent=np.asarray(fit.state.latent, dtype=np.float64),
-        vertices_world=vertices_world,
-        faces=faces,
+        vertices_world=mesh.vertices_world,
+        faces=mesh.faces,
         status=status,
         status_message=message,
         iterations=fit.iterations,
@@ -337,17 +230,51 @@ def _complete(
         term_costs=fit.term_costs,
         cost_history=fit.cost_history,
         timings={
-            "total_s": t_end - t_start,
-            "initialise_s": t_initialised - t_start,
-            "optimise_s": optimise_s,
-            # The mesh and its check against the views (the restarts' meshes are optimise_s).
-            "mesh_s": t_meshed - t_optimised + t_end - t_check,
-            "per_iteration_s": (t_optimised - t_initialised) / max(fit.iterations, 1),
+            "total_s": timer.total_s(),
+            "initialise_s": seconds["initialise"],
+            "optimise_s": seconds["fit"] + seconds["restarts"],  # the restarts' meshes included
+            "mesh_s": seconds["mesh"] + seconds["check"],
+            "per_iteration_s": seconds["fit"] / max(fit.iterations, 1),
         },
-        observed_fraction=coverage,
+        observed_fraction=mesh.observed_fraction,
         contradicted_fraction=contradicted,
-        points_contradicted_fraction=points_contradicted,
+        points_contradicted_fraction=initial.points_contradicted,
     )
+
+
+# ---------------------------------------------------------------- initialise
+
+
+def _decoder_on(prior, device: str):
+    import torch
+
+    from fruitmap.torch_device import checked_device
+
+    checked_device(device)
+    decoder = prior.decoder
+    if next(decoder.parameters()).device != torch.device(device):
+        decoder.to(device)
+    return decoder
+
+
+def _initialise(inp: CompletionInput, fruit: _Fruit, start, stop_check) -> _Start:
+    """The cleaned points, the box-based guess and the rotation the joint fit starts from."""
+    params = fruit.params
+    check_resolution(fruit.prior.radius_bound_m, params.mesh_resolution_m)  # before the fit
+    uses_views = bool(inp.views) and (params.use_depth_term or params.use_mask_term)
+    if not (params.use_surface_term or params.use_latent_term or uses_views):
+        raise FittingError(
+            "every loss term is switched off (or only rendering terms without views)",
+            reason="NO_TERMS",
+        )
+    guess, points_contradicted = _initial_guess(inp, fruit.prior, params, fruit.bounds, fruit.rng)
+    points = _surface_points(guess.points_world, params.surface_points, fruit.rng)
+    admissible = _admissible_region(fruit.decoder, guess, fruit.prior, fruit.bounds)
+    if start is None:
+        state = _best_hypothesis(fruit, guess, points, admissible, stop_check)
+    else:
+        state = FitState.at(start, guess.latent.copy())
+    return _Start(guess, points, points_contradicted, admissible, state)
 
 
 def _initial_guess(inp: CompletionInput, prior, params: CompletionParams, bounds, rng):
@@ -374,36 +301,227 @@ def _initial_guess(inp: CompletionInput, prior, params: CompletionParams, bounds
     return guess, points_contradicted
 
 
-def rotation_start_poses(inp: CompletionInput, prior, count: int) -> list[np.ndarray]:
-    """T_world_object of the `count` rotation starts that the completion of `inp` would use
-    (hypotheses and restarts), for diagnostics that fit from each of them."""
-    info = species_info(inp.species)
-    params = resolved_params(inp.species, inp.params)
-    bounds = plausibility.bounds_for(info.height_range_m, mean_shape_extent(prior).height_m)
-    guess, _ = _initial_guess(inp, prior, params, bounds, np.random.default_rng(params.seed))
-    starts = _rotation_starts(guess, prior, count, params.hypothesis_tilt_deg)
-    return [sim3.inverse(state.T_object_world) for state in starts]
+def _surface_points(points: np.ndarray, count: int, rng: np.random.Generator) -> np.ndarray:
+    """At most `count` of the cleaned points, drawn at random: the surface term's P_S."""
+    if len(points) > count:
+        points = points[rng.choice(len(points), count, replace=False)]
+    return points
 
 
-def _world_mesh(decoder, state: FitState, prior, resolution_m: float):
-    """(vertices (V, 3) float32 in the world, faces (F, 3) int32) of a fitted state."""
+def _admissible_region(decoder, guess: InitialGuess, prior, bounds):
+    """The states the solver may visit (the region of ADMISSIBLE_* above)."""
+    low, high = bounds.scale_range
+    widen_low, widen_high = ADMISSIBLE_SCALE_FACTORS
+    scale0, _, _ = sim3.split(guess.T_world_object)
+    centre0 = guess.T_world_object[:3, 3]
+    reach = ADMISSIBLE_REACH * prior.radius_bound_m * scale0
+    probes = mean_shape_extent(prior).inside_points
+
+    def admissible(state: FitState) -> bool:
+        T_world_object = state.T_world_object
+        scale = float(np.linalg.det(T_world_object[:3, :3])) ** (1.0 / 3.0)
+        moved = float(np.linalg.norm(T_world_object[:3, 3] - centre0))
+        if not (widen_low * low <= scale <= widen_high * high and moved <= reach):
+            return False
+        inside = evaluate_sdf_values(decoder, probes, state.latent) < 0.0
+        return bool(inside.mean() >= ADMISSIBLE_INSIDE)
+
+    return admissible
+
+
+def _box_start(guess: InitialGuess, prior, R_world_object: np.ndarray) -> FitState:
+    """Rotation `R_world_object` about the box-based centre, with the box-based scale and the
+    mean latent."""
+    scale, _, _ = sim3.split(guess.T_world_object)
+    mean = mean_shape_extent(prior)
+    centre = guess.T_world_object[:3, 3] + scale * mean.centre
+    return FitState.at(pose_at(centre, scale, R_world_object, mean), guess.latent.copy())
+
+
+def _rotation_starts(guess: InitialGuess, prior, count: int, tilt_deg: float) -> list[FitState]:
+    """Upright and `count - 1` tilted box-based starts: those of the hypotheses and restarts."""
+    rotations = tilt_hypotheses(guess.view_direction, count, tilt_deg)
+    return [_box_start(guess, prior, R) for R in rotations]
+
+
+def _best_hypothesis(fruit: _Fruit, guess, points, admissible, stop_check) -> FitState:
+    """Fit each rotation hypothesis for a few points-only iterations; start from the rotation
+    of the lowest-cost one."""
+    params, prior = fruit.params, fruit.prior
+    start = FitState.at(guess.T_world_object, guess.latent.copy())
+    count = params.rotation_hypotheses
+    if count <= 1 or params.hypothesis_iterations <= 0:
+        return start
+    subset = points[:: max(1, len(points) // HYPOTHESIS_POINTS)]
+    blocks = _points_only_blocks(subset, params, prior.latent_size)
+    problem = CompletionProblem(fruit.decoder, blocks, admissible=admissible)
+    settings = lm.LmSettings(
+        initial_damping=params.damping,
+        max_iterations=params.hypothesis_iterations,
+        huber_start_iteration=0,
+    )
+    best, best_cost = start, np.inf
+    for state in _rotation_starts(guess, prior, count, params.hypothesis_tilt_deg):
+        result = lm.solve(problem, state, settings, stop_check)
+        if result.cost < best_cost:
+            best, best_cost = result.state, result.cost
+    # Only the rotation is taken from the short fit; centre, scale and latent restart from the
+    # box-based guess so that the full fit starts from the same place for every hypothesis.
+    _, R_best, _ = sim3.split(best.T_world_object)
+    return _box_start(guess, prior, R_best)
+
+
+def _points_only_blocks(points: np.ndarray, params: CompletionParams, latent_size: int) -> list:
+    blocks: list = [
+        SurfaceBlock(points, weight=params.surface_weight, huber_m=params.surface_huber_m)
+    ]
+    if params.use_latent_term:
+        blocks.append(LatentBlock(latent_size, weight=params.latent_weight))
+    return blocks
+
+
+# ---------------------------------------------------------------- fit
+
+
+def _joint_solver(inp: CompletionInput, fruit: _Fruit, initial: _Start, stop_check) -> _Solver:
+    """The residual blocks of the paper's loss (surface, depth and mask rendering, latent)."""
+    params, prior = fruit.params, fruit.prior
+    blocks: list = []
+    if params.use_surface_term:
+        blocks.append(
+            SurfaceBlock(
+                initial.surface_points,
+                weight=params.surface_weight,
+                huber_m=params.surface_huber_m,
+            )
+        )
+    if inp.views and (params.use_depth_term or params.use_mask_term):
+        rays = sample_rays(
+            inp.views,
+            foreground_pixels=params.foreground_pixels,
+            background_pixels=params.background_pixels,
+            padding_px=params.background_padding_px,
+            rng=fruit.rng,
+        )
+        if len(rays):
+            render_block = RenderBlock(
+                rays,
+                samples_per_ray=params.ray_samples,
+                radius_bound_m=prior.radius_bound_m,
+                clamp_distance_m=prior.clamp_distance_m,
+                surface_noise_m=params.surface_noise_m,
+                occlusion_threshold_m=params.occlusion_threshold_m,
+                depth_weight=params.depth_weight,
+                mask_weight=params.mask_weight,
+                depth_huber_m=params.depth_huber_m,
+                use_depth=params.use_depth_term,
+                use_mask=params.use_mask_term,
+                decode_radius_m=min(
+                    prior.radius_bound_m, DECODE_RADIUS_FACTOR * mean_shape_extent(prior).radius_m
+                ),
+            )
+            render_block.set_sampling(initial.state)
+            blocks.append(render_block)
+    if params.use_latent_term:
+        blocks.append(LatentBlock(prior.latent_size, weight=params.latent_weight))
+    settings = lm.LmSettings(
+        initial_damping=params.damping,
+        max_iterations=params.max_iterations,
+        huber_start_iteration=params.huber_start_iteration,
+        relative_decrease_tolerance=params.relative_decrease_tolerance,
+    )
+    problem = CompletionProblem(fruit.decoder, blocks, admissible=initial.admissible)
+    return _Solver(problem, settings, stop_check)
+
+
+def _fit(solver: _Solver, initial: _Start, bounds) -> tuple[lm.LmResult, str]:
+    """The joint fit from the start state; an implausible fit from a tilted start is refitted
+    once from the hanging pose and replaced if that refit is plausible (decision 015)."""
+    fit = solver.fit(initial.state)
+    upright = FitState.at(initial.guess.T_world_object, initial.guess.latent.copy())
+    reasons = plausibility.check(fit.state.T_world_object, bounds)
+    if reasons and not np.allclose(initial.state.T_object_world, upright.T_object_world):
+        retry = solver.fit(upright)  # solve re-places the rays
+        if not plausibility.check(retry.state.T_world_object, bounds):
+            note = f"; refitted from upright after an implausible fit ({'; '.join(reasons)})"
+            return retry, note
+    return fit, ""
+
+
+# ---------------------------------------------------------------- mesh, restart
+
+
+def _mesh(fruit: _Fruit, state: FitState, guess: InitialGuess) -> _Mesh:
+    """Marching cubes of the fitted SDF, moved to the world; its share covered by the points."""
+    prior = fruit.prior
     mesh = mesh_from_sdf(
-        decoder,
+        fruit.decoder,
         state.latent,
         radius_m=prior.radius_bound_m,
         clamp_m=prior.clamp_distance_m,
-        resolution_m=resolution_m,
+        resolution_m=fruit.params.mesh_resolution_m,
     )
-    T_world_object = sim3.inverse(state.T_object_world)
-    vertices_world = sim3.act(T_world_object, np.asarray(mesh.vertices)).astype(np.float32)
-    return vertices_world, np.asarray(mesh.faces, dtype=np.int32)
+    vertices_world = sim3.act(state.T_world_object, np.asarray(mesh.vertices)).astype(np.float32)
+    faces = np.asarray(mesh.faces, dtype=np.int32)
+    return _Mesh(vertices_world, faces, observed_fraction(vertices_world, guess.points_world))
+
+
+def _restart(
+    solver: _Solver, fit: lm.LmResult, mesh: _Mesh, fruit: _Fruit, initial: _Start, allowed: bool
+) -> tuple[lm.LmResult, _Mesh, str]:
+    """A fit whose mesh the points mostly did not cover is refitted from several rotations, and
+    the lowest-cost plausible fit is kept and meshed (decision 012). Not for a given start."""
+    params, guess = fruit.params, initial.guess
+    threshold = params.restart_below_coverage
+    if not (allowed and params.restart_rotations > 0 and mesh.observed_fraction < threshold):
+        return fit, mesh, ""
+    starts = _rotation_starts(
+        guess, fruit.prior, params.restart_rotations, params.hypothesis_tilt_deg
+    )
+    candidates = [fit] + [solver.fit(state) for state in starts]
+    kept = _lowest_cost_plausible(candidates, fruit.bounds)
+    note = (
+        f"; observed fraction {mesh.observed_fraction:.2f} < {threshold:g}: refitted "
+        f"from {len(starts)} rotations, kept "
+        + ("the first fit" if kept == 0 else f"rotation {kept - 1} (0 = upright)")
+    )
+    if kept == 0:
+        return fit, mesh, note
+    if solver.stop_check is not None:
+        solver.stop_check()
+    return candidates[kept], _mesh(fruit, candidates[kept].state, guess), note
 
 
 def _lowest_cost_plausible(fits: list, bounds: plausibility.PlausibilityBounds) -> int:
     """Index of the lowest-cost fit among the plausible ones (among all if none is)."""
     plausible = [
-        i
-        for i, fit in enumerate(fits)
-        if not plausibility.check(sim3.inverse(fit.state.T_object_world), bounds)
+        i for i, fit in enumerate(fits) if not plausibility.check(fit.state.T_world_object, bounds)
     ]
     return min(plausible or range(len(fits)), key=lambda i: fits[i].cost)
+
+
+# ---------------------------------------------------------------- check
+
+
+def _status(fit, fruit: _Fruit, contradicted: float, points_contradicted: float, notes: str):
+    """The kept fit's status and message: its pose within the species' bounds, and the views
+    ruling out no more of its surface than of its own points (decision 016; pose errors raise
+    both shares alike)."""
+    excess_bound = fruit.params.max_contradicted_excess
+    reasons = plausibility.check(fit.state.T_world_object, fruit.bounds)
+    if contradicted - points_contradicted > excess_bound:
+        reasons.append(
+            f"the views rule out {100 * contradicted:.0f} % of the completed surface against "
+            f"{100 * points_contradicted:.0f} % of the points (more than "
+            f"{100 * excess_bound:g} points more): the shape does not fit what was seen"
+        )
+    if reasons:
+        status = CompletionStatus.IMPLAUSIBLE
+    elif fit.status.converged:
+        status = CompletionStatus.CONVERGED
+    else:
+        status = CompletionStatus.MAX_ITERATIONS
+    message = f"LM {fit.status.value} after {fit.iterations} iterations{notes}"
+    if reasons:
+        message += "; implausible: " + "; ".join(reasons)
+    return status, message

@@ -127,8 +127,8 @@ class CompletionProblem:
     def step_is_small(self, before: FitState, after: FitState) -> bool:
         """Change of the object's world pose, scale and latent below the tolerances."""
         tol = self.step_tolerances
-        s0, R0, t0 = sim3.split(sim3.inverse(before.T_object_world))
-        s1, R1, t1 = sim3.split(sim3.inverse(after.T_object_world))
+        s0, R0, t0 = sim3.split(before.T_world_object)
+        s1, R1, t1 = sim3.split(after.T_world_object)
         rotation = float(np.linalg.norm(so3.log(R1 @ R0.T)))
         latent = float(np.max(np.abs(after.latent - before.latent), initial=0.0))
         return (

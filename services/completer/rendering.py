@@ -187,7 +187,7 @@ class RenderBlock:
 
     def centre_depths(self, state: FitState) -> tuple[np.ndarray, float]:
         """z-depth of the object centre in each camera, and the object's scale s (world/object)."""
-        T_world_object = sim3.inverse(state.T_object_world)
+        T_world_object = state.T_world_object
         scale = float(np.linalg.det(T_world_object[:3, :3]) ** (1.0 / 3.0))
         centre_world = T_world_object[:3, 3]
         R_wc, t_wc = self.rays.T_world_camera[:, :3, :3], self.rays.T_world_camera[:, :3, 3]

@@ -17,9 +17,9 @@ import math
 
 import numpy as np
 
+from fruitmap.completer.parameters import CompletionParams, checked_params, parameter_type
 from fruitmap.completer.types import (
     CompletionInput,
-    CompletionParams,
     CompletionResult,
     CompletionStatus,
     ViewObservation,
@@ -56,37 +56,14 @@ _STATUS_TO_PROTO = {
 }
 _STATUS_FROM_PROTO = {code: status for status, code in _STATUS_TO_PROTO.items()}
 
-# Accepted range of each parameter override: (low, high, low inclusive).
-_FLOAT_RANGES = {
-    "surface_weight": (0.0, 1e6, True),
-    "depth_weight": (0.0, 1e6, True),
-    "mask_weight": (0.0, 1e6, True),
-    "latent_weight": (0.0, 1e6, True),
-    "occlusion_threshold_m": (0.0, 1.0, False),
-    "surface_noise_m": (0.0, 0.05, False),
-    "mesh_resolution_m": (0.0005, 0.02, True),  # finer: see meshing.MAX_GRID_NODES
-    "damping": (0.0, 1e6, True),
-    "relative_decrease_tolerance": (0.0, 0.5, True),
-    "restart_below_coverage": (0.0, 1.0, True),
-    "max_contradicted_excess": (0.0, 1.0, True),
-}
-_INT_RANGES = {
-    "max_iterations": (1, 1000),
-    "surface_points": (1, 100_000),
-    "foreground_pixels": (0, 100_000),
-    "background_pixels": (0, 100_000),
-    "ray_samples": (2, 512),
-    "seed": (0, 2**32 - 1),
-    "rotation_hypotheses": (1, 64),
-    "restart_rotations": (1, 64),
-}
-_BOOL_FIELDS = ("use_surface_term", "use_depth_term", "use_mask_term", "use_latent_term")
+# The parameters a request carries: the CompletionParams fields that CompletionParameters has.
+WIRE_PARAMETERS: tuple[str, ...] = tuple(
+    name
+    for name in CompletionParams.model_fields
+    if name in completer_pb2.CompletionParameters.DESCRIPTOR.fields_by_name
+)
 # Every parameter a request may override, with its type (the CLI's `--param NAME=VALUE`).
-OVERRIDABLE_PARAMETERS: dict[str, type] = {
-    **dict.fromkeys(_FLOAT_RANGES, float),
-    **dict.fromkeys(_INT_RANGES, int),
-    **dict.fromkeys(_BOOL_FIELDS, bool),
-}
+OVERRIDABLE_PARAMETERS: dict[str, type] = {name: parameter_type(name) for name in WIRE_PARAMETERS}
 
 
 def _invalid(message: str, reason: str, field: str) -> InvalidArgumentError:
@@ -213,36 +190,10 @@ def view_from_proto(view, field: str) -> ViewObservation:
 
 
 def params_from_proto(message) -> CompletionParams:
-    """The defaults with the request's overrides applied, each range-checked."""
-    params = CompletionParams()
-    for name, (low, high, low_inclusive) in _FLOAT_RANGES.items():
-        if not message.HasField(name):
-            continue
-        value = getattr(message, name)
-        below = value < low if low_inclusive else value <= low
-        if not math.isfinite(value) or below or value > high:
-            bound = "[" if low_inclusive else "("
-            raise _invalid(
-                f"parameters.{name}: {value} outside {bound}{low}, {high}]",
-                "BAD_PARAMETER",
-                f"parameters.{name}",
-            )
-        setattr(params, name, float(value))
-    for name, (low, high) in _INT_RANGES.items():
-        if not message.HasField(name):
-            continue
-        value = getattr(message, name)
-        if not low <= value <= high:
-            raise _invalid(
-                f"parameters.{name}: {value} outside [{low}, {high}]",
-                "BAD_PARAMETER",
-                f"parameters.{name}",
-            )
-        setattr(params, name, int(value))
-    for name in _BOOL_FIELDS:
-        if message.HasField(name):
-            setattr(params, name, bool(getattr(message, name)))
-    return params
+    """The request's overrides (the fields it sets), each range-checked."""
+    return checked_params(
+        {name: getattr(message, name) for name in WIRE_PARAMETERS if message.HasField(name)}
+    )
 
 
 def input_from_request(request) -> CompletionInput:
@@ -321,20 +272,22 @@ def view_to_proto(view: ViewObservation, encoding: str = "png") -> completer_pb2
 
 
 def params_to_proto(params: CompletionParams) -> completer_pb2.CompletionParameters:
-    """Only the values that differ from the defaults, so the server's defaults keep applying."""
-    defaults = CompletionParams()
+    """The fields `params` sets, so that the server's (and the species') defaults keep applying
+    to the rest. A set field the API has no field for is BAD_PARAMETER: it would be lost."""
     message = completer_pb2.CompletionParameters()
-    for name in (*_FLOAT_RANGES, *_INT_RANGES, *_BOOL_FIELDS):
-        value = getattr(params, name)
-        if value is not None and value != getattr(defaults, name):
-            try:
-                setattr(message, name, value)
-            except (ValueError, TypeError):  # e.g. a negative value for a uint32 field
-                raise _invalid(
-                    f"parameters.{name}: {value!r} cannot be sent",
-                    "BAD_PARAMETER",
-                    f"parameters.{name}",
-                ) from None
+    for name, value in params.overrides().items():
+        if name not in OVERRIDABLE_PARAMETERS:
+            raise _invalid(
+                f"parameters.{name}: not part of the API's CompletionParameters; it can only be "
+                "set for an in-process completion",
+                "BAD_PARAMETER",
+                f"parameters.{name}",
+            )
+        try:
+            setattr(message, name, value)
+        except (ValueError, TypeError):  # an unvalidated copy, e.g. a negative uint32
+            field = f"parameters.{name}"
+            raise _invalid(f"{field}: {value!r} cannot be sent", "BAD_PARAMETER", field) from None
     return message
 
 

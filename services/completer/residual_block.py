@@ -21,6 +21,7 @@ from typing import Protocol
 import numpy as np
 
 from fruitmap.completer.decoding import SdfSamples
+from fruitmap.geometry import sim3
 
 POSE_DOF = 7
 
@@ -29,10 +30,24 @@ SdfValues = Callable[[np.ndarray], np.ndarray]
 
 @dataclass
 class FitState:
-    """Current estimate: T_object_world (Sim(3), 4x4) and latent code (C,)."""
+    """Current estimate: T_object_world (Sim(3), 4x4) and latent code (C,).
+
+    The solver moves T_object_world (the points' map into the object frame); a caller reads the
+    object's pose in the world, `T_world_object`.
+    """
 
     T_object_world: np.ndarray
     latent: np.ndarray
+
+    @classmethod
+    def at(cls, T_world_object: np.ndarray, latent: np.ndarray) -> FitState:
+        """The state of an object at pose `T_world_object` with shape code `latent`."""
+        return cls(sim3.inverse(np.asarray(T_world_object, dtype=np.float64)), latent)
+
+    @property
+    def T_world_object(self) -> np.ndarray:
+        """The object's pose in the world (Sim(3), rotation block = scale x R)."""
+        return sim3.inverse(self.T_object_world)
 
 
 @dataclass
