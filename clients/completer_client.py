@@ -60,13 +60,15 @@ def channel_target(targets: str | list[str]) -> str:
     return "ipv4:" + ",".join(addresses)
 
 
-def domain_error(rpc_error: grpc.RpcError) -> errors.FruitmapError:
+def domain_error(rpc_error: grpc.RpcError, service: str = "completer") -> errors.FruitmapError:
     """The fruitmap error a failed call stands for, with the server's reason and metadata."""
     code = rpc_error.code()
     info = error_info_from(rpc_error)
     reason = info.reason if info is not None else code.name
-    metadata = dict(info.metadata) if info is not None else {}
-    message = f"completer: {rpc_error.details()}"
+    # Without ErrorInfo the status came from the transport (a server killed mid-call answers
+    # UNAVAILABLE, UNKNOWN "Stream removed" or INTERNAL), not from our code.
+    metadata = dict(info.metadata) if info is not None else {"error_info": "absent"}
+    message = f"{service}: {rpc_error.details()}"
     error_type = _ERROR_BY_STATUS.get(code, errors.FruitmapError)
     if error_type is errors.ResourceExhaustedError:
         return errors.ResourceExhaustedError(

@@ -64,7 +64,7 @@ class MapperClient:
                 request, timeout=timeout_s or self.timeout_s, wait_for_ready=wait_for_ready
             )
         except grpc.RpcError as rpc_error:
-            raise domain_error(rpc_error) from None
+            raise domain_error(rpc_error, "mapper") from None
 
     # -- sessions -----------------------------------------------------------------------------
 
@@ -141,7 +141,7 @@ class MapperClient:
                 return summary
             except grpc.RpcError as rpc_error:
                 if rpc_error.code() not in RECONNECT_CODES or summary.reconnects >= max_reconnects:
-                    raise domain_error(rpc_error) from None
+                    raise domain_error(rpc_error, "mapper") from None
             summary.reconnects += 1
             after = self._resume_point(session_id, reconnect_window_s)
 
@@ -153,7 +153,7 @@ class MapperClient:
             try:
                 session = self.get_session(session_id, wait_for_ready=True)
                 return session.last_frame_index if session.HasField("last_frame_index") else None
-            except (errors.UnavailableError, errors.DeadlineExceededError):
+            except (errors.UnavailableError, errors.DeadlineExceededError):  # restarting
                 if time.monotonic() > deadline:
                     raise
                 time.sleep(delay)
@@ -193,7 +193,7 @@ class MapperClient:
         try:
             chunks = [r.chunk for r in self._stub.ExportMap(request, timeout=self.timeout_s * 10)]
         except grpc.RpcError as rpc_error:
-            raise domain_error(rpc_error) from None
+            raise domain_error(rpc_error, "mapper") from None
         return b"".join(chunks)
 
     def watch_fruits(
@@ -207,7 +207,7 @@ class MapperClient:
             for response in self._stub.WatchFruits(request, timeout=timeout_s):
                 yield response.fruit
         except grpc.RpcError as rpc_error:
-            raise domain_error(rpc_error) from None
+            raise domain_error(rpc_error, "mapper") from None
 
 
 def _count(summary: StreamSummary, response) -> None:

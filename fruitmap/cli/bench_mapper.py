@@ -26,6 +26,10 @@ def register(subparsers) -> None:
     parser.add_argument("--fruits", type=int, default=12)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--repeats", type=int, default=3, help="runs (default 3)")
+    parser.add_argument(
+        "--grpc", action="store_true", help="also through a real mapper server, 1 and N robots"
+    )
+    parser.add_argument("--robots", type=int, default=4, help="robots at once with --grpc")
     parser.add_argument("--out", default="bench_out/mapper", help="output folder")
     parser.set_defaults(func=run)
 
@@ -51,7 +55,9 @@ def run(args: argparse.Namespace) -> int:
                     seed=args.seed,
                 )
             )
-        result = MapperBenchmark(dataset, repeats=args.repeats).run()
+        result = MapperBenchmark(
+            dataset, repeats=args.repeats, grpc=args.grpc, robots=args.robots
+        ).run()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     document = {

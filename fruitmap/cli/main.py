@@ -17,6 +17,7 @@ COMMAND_MODULES = [
     "fruitmap.cli.complete",
     "fruitmap.cli.run",
     "fruitmap.cli.stream",
+    "fruitmap.cli.drill",
     "fruitmap.cli.bench",
     "fruitmap.cli.synth",
     "fruitmap.cli.demo",

@@ -45,8 +45,8 @@ def register(subparsers) -> None:
         "--completer",
         action="append",
         dest="completers",
-        help="completer address HOST:PORT (repeatable) or a dns:///NAME:PORT; default: the "
-        "completer in this process",
+        help="completer address HOST:PORT (repeatable) or a dns:///NAME:PORT; 'none': map only "
+        "(fruits stay frozen); default: the completer in this process",
     )
     mapper.add_argument("--data-dir", help="where sessions are checkpointed (and restored from)")
     mapper.add_argument(

@@ -6,7 +6,10 @@ completer (completion is not ingest). Per run: wall frames per second of the who
 run` does: decode then overlaps the integration), the time of each step per frame, and what
 the map holds at the end (memory of the fruit submaps and of the background per metre of row).
 In the same run, the floor: Open3D's own VoxelBlockGrid integrating the same depth frames at
-1 cm (decoded beforehand; the block lookup and integrate calls only).
+1 cm (decoded beforehand; the block lookup and integrate calls only). With `grpc`, also through
+a real mapper server in its own process (`fruitmap serve mapper --completer none`): one robot
+streaming the sequence folder's PNGs as they are, and `robots` robots streaming it at once into
+their own sessions (frames per second of each, until its last acknowledgement).
 """
 
 from __future__ import annotations
@@ -38,6 +41,9 @@ class MapperBenchmarkResult:
     image: str
     runs: list[IngestRun] = field(default_factory=list)
     open3d_floor_fps: list[float] = field(default_factory=list)
+    grpc_fps: list[float] = field(default_factory=list)  # one robot through a server
+    robots: int = 0
+    robots_fps: list[list[float]] = field(default_factory=list)  # per run, per robot
 
     @property
     def median_fps(self) -> float:
@@ -51,18 +57,40 @@ class MapperBenchmarkResult:
         return {s: statistics.median(run.step_ms[s] for run in self.runs) for s in STEPS}
 
     def to_dict(self) -> dict:
-        return asdict(self) | {
-            "median_fps": self.median_fps,
-            "median_open3d_floor_fps": self.median_floor_fps,
-            "median_step_ms": self.median_step_ms(),
-        }
+        extra = {}
+        if self.grpc_fps:
+            extra = {
+                "median_grpc_fps": statistics.median(self.grpc_fps),
+                "grpc_slower_percent": 100.0
+                * (1 - statistics.median(self.grpc_fps) / self.median_fps),
+                "median_robot_fps": statistics.median(f for run in self.robots_fps for f in run),
+            }
+        return (
+            asdict(self)
+            | extra
+            | {
+                "median_fps": self.median_fps,
+                "median_open3d_floor_fps": self.median_floor_fps,
+                "median_step_ms": self.median_step_ms(),
+            }
+        )
 
 
 class MapperBenchmark:
-    def __init__(self, dataset: str | Path, *, repeats: int = 3, settings=None):
+    def __init__(
+        self,
+        dataset: str | Path,
+        *,
+        repeats: int = 3,
+        settings=None,
+        grpc: bool = False,
+        robots: int = 4,
+    ):
         self.dataset = Path(dataset)
         self.repeats = repeats
         self.settings = settings
+        self.grpc = grpc
+        self.robots = robots
 
     def run(self) -> MapperBenchmarkResult:
         from fruitmap.sequence import Sequence
@@ -72,10 +100,55 @@ class MapperBenchmark:
         result = MapperBenchmarkResult(
             str(self.dataset), len(sequence), f"{camera.width}x{camera.height}"
         )
-        for _ in range(self.repeats):
-            result.runs.append(self._ingest(sequence))
-            result.open3d_floor_fps.append(self._open3d_floor(sequence))
+        server = None
+        if self.grpc:
+            from fruitmap.rpc.local_server import LocalServer
+
+            server = LocalServer("mapper", ["--completer", "none"]).start()
+            result.robots = self.robots
+        try:
+            for repeat in range(self.repeats):
+                result.runs.append(self._ingest(sequence))
+                result.open3d_floor_fps.append(self._open3d_floor(sequence))
+                if server is not None:
+                    result.grpc_fps += self._streamed(server.address, [f"r{repeat}"])
+                    sessions = [f"r{repeat}-{k}" for k in range(self.robots)]
+                    result.robots_fps.append(self._streamed(server.address, sessions))
+        finally:
+            if server is not None:
+                server.stop()
         return result
+
+    def _streamed(self, address: str, session_ids: list[str]) -> list[float]:
+        """Frames per second of each session, all streaming the sequence at once."""
+        import threading
+
+        from fruitmap.clients.mapper_client import MapperClient, sequence_frames
+        from fruitmap.rpc.arrays import intrinsics_to_proto
+        from fruitmap.sequence import Sequence
+
+        camera = Sequence(self.dataset).camera
+        frames = sequence_frames(self.dataset)
+        fps: dict[str, float] = {}
+
+        def robot(session_id: str) -> None:
+            with MapperClient(address) as client:
+                client.create_session(
+                    session_id=session_id,
+                    intrinsics=intrinsics_to_proto(camera.K, camera.width, camera.height),
+                    depth_scale=camera.depth_scale,
+                )
+                start = time.perf_counter()
+                summary = client.stream_frames(session_id, frames)
+                fps[session_id] = summary.integrated / (time.perf_counter() - start)
+                client.close_session(session_id, wait_for_completion=False)
+
+        threads = [threading.Thread(target=robot, args=(s,)) for s in session_ids]
+        for thread in threads:
+            thread.start()
+        for thread in threads:
+            thread.join()
+        return [fps[s] for s in session_ids]
 
     def _ingest(self, sequence) -> IngestRun:
         from fruitmap.mapper.mapper import Mapper
@@ -140,4 +213,16 @@ def markdown(result: MapperBenchmarkResult) -> str:
         + f" | {statistics.median(r.fruit_submap_mb for r in runs):.2f} | "
         f"{statistics.median(r.background_mb_per_m for r in runs):.1f} |",
     ]
+    if result.grpc_fps:
+        document = result.to_dict()
+        per_robot = [f for run in result.robots_fps for f in run]
+        lines += [
+            "",
+            f"| embedded fps | one robot through a mapper server, fps | slower | "
+            f"{result.robots} robots at once: fps per robot (median, min-max) |",
+            "|---|---|---|---|",
+            f"| {result.median_fps:.1f} | {document['median_grpc_fps']:.1f} | "
+            f"{document['grpc_slower_percent']:.1f} % | {statistics.median(per_robot):.1f} "
+            f"({min(per_robot):.1f}-{max(per_robot):.1f}) |",
+        ]
     return "\n".join(lines) + "\n"

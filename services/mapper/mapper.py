@@ -288,6 +288,10 @@ class Mapper:
             self._queue.close()
 
     @property
+    def has_completer(self) -> bool:
+        return self._queue is not None
+
+    @property
     def pending_completions(self) -> int:
         return 0 if self._queue is None else self._queue.pending
 

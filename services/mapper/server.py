@@ -16,6 +16,8 @@ SERVICE_NAME = mapper_pb2.DESCRIPTOR.services_by_name["MapperService"].full_name
 def _completer(settings: MapperSettings):
     from fruitmap.mapper.completers import InProcessCompleter, RemoteCompleter
 
+    if settings.completers == ["none"]:
+        return None  # map only: frozen fruits stay frozen (ingest benchmarks)
     if settings.completers:
         addresses = settings.completers
         return RemoteCompleter(addresses[0] if len(addresses) == 1 else addresses)
@@ -49,6 +51,7 @@ def build_mapper_server(
         [SERVICE_NAME],
     ).start()
     registry.restore()
+    servicer.ready.set()
     server.on_stop(before=registry.end_watches, after=registry.shutdown)
     server.set_serving()
     return server, servicer

@@ -11,13 +11,19 @@ from __future__ import annotations
 import csv
 import io
 import tempfile
+import threading
 import time
 import zipfile
 from pathlib import Path
 
 import numpy as np
 
-from fruitmap.errors import FailedPreconditionError, InvalidArgumentError, NotFoundError
+from fruitmap.errors import (
+    FailedPreconditionError,
+    InvalidArgumentError,
+    NotFoundError,
+    UnavailableError,
+)
 from fruitmap.mapper.map.fruit_submap import FruitStatus, FruitSubmap
 from fruitmap.mapper.session import SessionInfo, SessionRegistry, SessionState
 from fruitmap.rpc.arrays import intrinsics_from_proto, mesh_to_proto, sim3_to_proto
@@ -125,11 +131,21 @@ def _page_size(size: int) -> int:
 class MapperServicer(mapper_pb2_grpc.MapperServiceServicer):
     def __init__(self, registry: SessionRegistry):
         self.registry = registry
+        # Set once the checkpointed sessions are restored: before, a robot asking for its
+        # session would be told it does not exist.
+        self.ready = threading.Event()
+
+    def _check_ready(self) -> None:
+        if not self.ready.is_set():
+            raise UnavailableError(
+                "the mapper is restoring its sessions; retry in a moment", reason="RESTORING"
+            )
 
     # -- sessions -----------------------------------------------------------------------------
 
     @translate_errors
     def CreateSession(self, request, context):
+        self._check_ready()
         K = size = None
         if request.HasField("intrinsics"):
             K = intrinsics_from_proto(request.intrinsics, "intrinsics")
@@ -150,11 +166,13 @@ class MapperServicer(mapper_pb2_grpc.MapperServiceServicer):
 
     @translate_errors
     def GetSession(self, request, context):
+        self._check_ready()
         session = self.registry.get(request.session_id)
         return mapper_pb2.GetSessionResponse(session=session_to_proto(session))
 
     @translate_errors
     def ListSessions(self, request, context):
+        self._check_ready()
         sessions = self.registry.list()
         start = _page(request.page_token)
         size = _page_size(request.page_size)
@@ -166,6 +184,7 @@ class MapperServicer(mapper_pb2_grpc.MapperServiceServicer):
 
     @translate_errors
     def CloseSession(self, request, context):
+        self._check_ready()
         session = self.registry.get(request.session_id)
         if session.state is SessionState.CLOSED:
             raise FailedPreconditionError(
@@ -181,6 +200,7 @@ class MapperServicer(mapper_pb2_grpc.MapperServiceServicer):
 
     @translate_errors
     def StreamFrames(self, request_iterator, context):
+        self._check_ready()
         for session, decoded, start in _decoded_ahead(self.registry, request_iterator):
             if decoded is None:
                 yield mapper_pb2.StreamFramesResponse(
@@ -209,6 +229,7 @@ class MapperServicer(mapper_pb2_grpc.MapperServiceServicer):
 
     @translate_errors
     def ListFruits(self, request, context):
+        self._check_ready()
         session = self.registry.get(request.session_id)
         wanted = {s for s, p in _STATUS_TO_PROTO.items() if p in set(request.statuses)}
         with session.mapper.locked():
@@ -231,6 +252,7 @@ class MapperServicer(mapper_pb2_grpc.MapperServiceServicer):
 
     @translate_errors
     def GetFruit(self, request, context):
+        self._check_ready()
         session = self.registry.get(request.session_id)
         with session.mapper.locked():
             submap = session.mapper.map.fruit(request.fruit_id)
@@ -244,6 +266,7 @@ class MapperServicer(mapper_pb2_grpc.MapperServiceServicer):
 
     @translate_errors
     def ExportMap(self, request, context):
+        self._check_ready()
         session = self.registry.get(request.session_id)
         data, filename = _export(session, request.format)
         for start in range(0, max(len(data), 1), EXPORT_CHUNK_BYTES):
@@ -255,6 +278,7 @@ class MapperServicer(mapper_pb2_grpc.MapperServiceServicer):
 
     @translate_errors
     def WatchFruits(self, request, context):
+        self._check_ready()
         session = self.registry.get(request.session_id)
         existing = []
         if request.include_existing:

@@ -180,7 +180,9 @@ class Session:
 
     def _close_if_done(self) -> None:
         with self._lock:
-            if self.state is SessionState.CLOSING and self.counts()["pending"] == 0:
+            # Without a completer, frozen fruits stay frozen: nothing to wait for.
+            idle = self.counts()["pending"] == 0 or not self.mapper.has_completer
+            if self.state is SessionState.CLOSING and idle:
                 self.state = SessionState.CLOSED
                 self.checkpoint()
                 self.watchers.end()

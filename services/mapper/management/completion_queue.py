@@ -29,6 +29,16 @@ _log = logging.getLogger(__name__)
 
 TRANSIENT_ERRORS = (UnavailableError, DeadlineExceededError, ResourceExhaustedError)
 RETRY_DELAY_S = (0.5, 30.0)  # first and largest back-off after a transient failure
+# A status without the server's ErrorInfo came from the transport (a worker killed mid-call
+# can answer UNKNOWN "Stream removed"): retried too, but this many times at most, in case it
+# is something that will not pass.
+MAX_TRANSPORT_RETRIES = 10
+
+
+def is_transient(error: FruitmapError, attempt: int) -> bool:
+    if isinstance(error, TRANSIENT_ERRORS):
+        return True
+    return error.metadata.get("error_info") == "absent" and attempt <= MAX_TRANSPORT_RETRIES
 
 
 @dataclass
@@ -128,8 +138,12 @@ class CompletionQueue:
             return
         try:
             result = self._completer.complete(job.inp)
-        except TRANSIENT_ERRORS as error:
+        except FruitmapError as error:
             attempt = self._retries.get(submap_id, 0) + 1
+            if not is_transient(error, attempt):
+                self._retries.pop(submap_id, None)
+                self._on_done(job, None, error)
+                return
             self._retries[submap_id] = attempt
             delay = min(RETRY_DELAY_S[0] * 2 ** (attempt - 1), RETRY_DELAY_S[1])
             _log.warning(
@@ -144,10 +158,6 @@ class CompletionQueue:
             timer = threading.Timer(delay, self._resubmit, args=(submap_id,))
             timer.daemon = True
             timer.start()
-            return
-        except FruitmapError as error:
-            self._retries.pop(submap_id, None)
-            self._on_done(job, None, error)
             return
         except Exception as error:  # a bug in a completer must not kill the worker
             _log.exception("fruit submap %d: completion crashed", submap_id)

@@ -1,0 +1,63 @@
+"""`fruitmap drill NAME`: a fault drill of the mapper service against real servers in their
+own processes (fruitmap.evaluation.drills): mapper-kills, completer-kills, workers-down,
+malformed-frames. Without --dataset it first writes a 640x480 synthetic row. Prints the counts
+and writes OUT/<name>.json."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+from datetime import UTC, datetime
+from pathlib import Path
+
+DRILLS = ("mapper-kills", "completer-kills", "workers-down", "malformed-frames")
+
+
+def register(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "drill", help="a fault drill of the mapper service", description=__doc__
+    )
+    parser.add_argument("name", choices=DRILLS)
+    parser.add_argument("--dataset", help="sequence folder; default: a synthetic row")
+    parser.add_argument("--frames", type=int, default=300)
+    parser.add_argument("--fruits", type=int, default=12)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--kills", type=int, default=10, help="mapper-kills, completer-kills")
+    parser.add_argument("--down-s", type=float, default=30.0, help="workers-down")
+    parser.add_argument("--count", type=int, default=1000, help="malformed-frames")
+    parser.add_argument("--out", default="bench_out/drills", help="output folder")
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from fruitmap.evaluation import drills
+    from fruitmap.synth.pipeline import SynthConfig, generate_sequence
+
+    with tempfile.TemporaryDirectory(prefix="fruitmap-drill-") as tmp:
+        dataset = args.dataset
+        if dataset is None:
+            dataset = Path(tmp) / "row"
+            generate_sequence(
+                SynthConfig(out=dataset, n_fruits=args.fruits, n_frames=args.frames, seed=args.seed)
+            )
+        if args.name == "mapper-kills":
+            result = drills.mapper_kills(dataset, kills=args.kills, seed=args.seed)
+        elif args.name == "completer-kills":
+            result = drills.completer_kills(dataset, kills=args.kills)
+        elif args.name == "workers-down":
+            result = drills.workers_down(dataset, down_s=args.down_s)
+        else:
+            result = drills.malformed_frames(dataset, count=args.count, seed=args.seed)
+    document = {
+        "drill": args.name,
+        "command": "fruitmap " + " ".join(sys.argv[1:]),
+        "date": datetime.now(UTC).isoformat(timespec="seconds"),
+        **result,
+    }
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / f"{args.name}.json").write_text(json.dumps(document, indent=2))
+    print(json.dumps(document, indent=2))
+    return 0
