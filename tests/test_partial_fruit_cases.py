@@ -8,8 +8,15 @@ import numpy as np
 import pytest
 import trimesh
 
-from fruitmap.cli.bench_completer import markdown_table, summarise
 from fruitmap.completer.request_codec import MIN_POINTS, input_from_request, request_from_input
+from fruitmap.evaluation.completer_benchmark import (
+    CaseInfo,
+    CaseRun,
+    markdown_table,
+    shape_table,
+    summarise,
+)
+from fruitmap.evaluation.harness import Score
 from fruitmap.evaluation.partial_fruit_cases import VIEWS, make_case, partial_fruit_cases
 from fruitmap.species import SCENE_SEEDS
 
@@ -51,37 +58,34 @@ def test_cases_are_fixed():
     assert first.visibility == second.visibility
 
 
+def _run(case: str, time_s: float, chamfer_mm: float | None = None, **score) -> CaseRun:
+    info = CaseInfo("s", case, 0, 0.5, score.pop("shape", "procedural"), 100, 5)
+    variant = score.pop("variant", "full")
+    if chamfer_mm is None:
+        return CaseRun(info, variant, time_s, error="X: failed")
+    values = dict(fscore=0.9, precision=1.0, recall=1.0, rotation_error_deg=5.0)
+    values |= dict(translation_error_mm=3.0, scale=1.0, iterations=5, status="converged")
+    values |= dict(observed_fraction=0.5, contradicted_fraction=0.0)
+    values |= dict(points_contradicted_fraction=0.0) | score
+    return CaseRun(info, variant, time_s, score=Score(chamfer_mm=chamfer_mm, **values))
+
+
 def test_summary_medians_and_failures():
-    rows = [
-        {
-            "species": "s",
-            "variant": "full",
-            "case": "a",
-            "time_s": 1.0,
-            "chamfer_mm": 2.0,
-            "fscore": 0.9,
-            "rotation_error_deg": 5.0,
-            "translation_error_mm": 3.0,
-        },
-        {
-            "species": "s",
-            "variant": "full",
-            "case": "b",
-            "time_s": 3.0,
-            "chamfer_mm": 4.0,
-            "fscore": 0.7,
-            "rotation_error_deg": 7.0,
-            "translation_error_mm": 1.0,
-        },
-        {"species": "s", "variant": "full", "case": "c", "time_s": 9.0, "error": "X: failed"},
+    runs = [
+        _run("a", 1.0, 2.0, fscore=0.9, rotation_error_deg=5.0, translation_error_mm=3.0),
+        _run("b", 3.0, 4.0, fscore=0.7, rotation_error_deg=7.0, translation_error_mm=1.0),
+        _run("c", 9.0),
     ]
-    entry = summarise(rows)["s"]["full"]
-    assert entry["failed"] == 1 and entry["cases"] == 3
-    assert entry["median_time_s"] == 2.0 and entry["mean_time_s"] == 2.0  # failures excluded
-    assert entry["mean_chamfer_mm"] == 3.0
-    assert entry["mean_fscore"] == pytest.approx(0.8)
-    table = markdown_table(summarise(rows), {})
+    entry = summarise(runs)["s"]["full"]
+    assert entry.failed == 1 and entry.cases == 3
+    assert entry.median_time_s == 2.0 and entry.mean_time_s == 2.0  # failures excluded
+    assert entry.mean["chamfer_mm"] == 3.0
+    assert entry.mean["fscore"] == pytest.approx(0.8)
+    table = markdown_table(summarise(runs), {})
     assert "| s | full | 2.000 (2.000) | 3.00 (3.00) | 80.0 (80.0) |" in table
+    row = runs[0].to_json()
+    assert row["case"] == "a" and row["chamfer_mm"] == 2.0 and "error" not in row
+    assert runs[2].to_json()["error"] == "X: failed"
 
 
 def _ellipsoid(radii_m) -> trimesh.Trimesh:
@@ -175,10 +179,7 @@ def test_bench_completer_rejects_a_mesh_scale_that_makes_no_fruit(tmp_path, caps
 
 
 def test_per_shape_table_follows_the_variant_asked_for():
-    from fruitmap.cli.bench_completer import shape_table
-
-    row = {"species": "s", "shape": "a.ply", "chamfer_mm": 2.0, "fscore": 0.9, "scale": 1.0}
-    row |= {"rotation_error_deg": 3.0, "translation_error_mm": 1.0, "status": "converged"}
-    table = shape_table([{**row, "variant": "no_mask"}], "no_mask")
-    assert "| s | a.ply | 1 | 2.00 | 90.0 | 3.0 | 1.0 | 1.00 | 1 converged |" in table
+    run = _run("a", 1.0, 2.0, shape="a.ply", variant="no_mask", rotation_error_deg=3.0)
+    table = shape_table([run, _run("a", 1.0, 9.0, shape="a.ply")], "no_mask")
+    assert "| s | a.ply | 1 | 2.00 | 90.0 | 3.0 | 3.0 | 1.00 | 1 converged |" in table
     assert "statuses (no_mask)" in table

@@ -1,0 +1,521 @@
+"""The completer benchmark: speed and accuracy on fixed partial fruits (`fruitmap bench completer`).
+
+For each species, the cases of fruitmap.evaluation.harness (partial fruits in wire format) are
+completed with each variant of `harness.VARIANTS`. The full method also runs through a real
+`fruitmap serve completer` in its own process on 127.0.0.1 (fruitmap.local_server), right after
+its in-process run on the same case and `repeats` times in turn, so that the round trip is
+compared pairwise under the same machine load. `CompleterBenchmark(config).run()` returns a
+`BenchmarkReport`: every case's completion, the summary per species and variant, the gRPC
+overhead, and the parameters each variant used; `write(out)` saves completer.json and
+completer.md.
+"""
+
+from __future__ import annotations
+
+import json
+import platform
+import subprocess
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from fruitmap.errors import FruitmapError, InvalidArgumentError
+from fruitmap.evaluation.harness import VARIANTS, Score, score, wire_cases, with_params
+
+GRPC_VARIANT = "full_grpc"
+DEFAULT_SPECIES = ("sweet_pepper", "strawberry")
+ACCURACY_KEYS = ("chamfer_mm", "fscore", "rotation_error_deg", "translation_error_mm")
+
+
+@dataclass(frozen=True)
+class BenchmarkConfig:
+    """What to run; every option of `fruitmap bench completer` but the output folder."""
+
+    species: tuple[str, ...] = DEFAULT_SPECIES
+    count: int = 20
+    first_case: int = 0
+    threads: int = 2
+    device: str = "cpu"
+    variants: tuple[str, ...] = tuple(VARIANTS)
+    grpc: bool = True
+    repeats: int = 3
+    prior_files: tuple[str, ...] = ()
+    fruit_meshes: str | None = None
+    mesh_scale: float = 1.0
+
+    def check(self) -> None:
+        """InvalidArgumentError (BAD_ARG) for options that cannot make a benchmark."""
+        unknown = [v for v in self.variants if v not in VARIANTS]
+        if unknown or self.count < 1 or self.repeats < 1 or self.first_case < 0:
+            raise InvalidArgumentError(
+                f"unknown variants {unknown}, or --count / --repeats < 1, or --first-case < 0 "
+                f"(variants: {', '.join(VARIANTS)})",
+                reason="BAD_ARG",
+            )
+        if not (np.isfinite(self.mesh_scale) and 0.05 <= self.mesh_scale <= 20.0):
+            raise InvalidArgumentError(
+                f"--mesh-scale {self.mesh_scale} is not in [0.05, 20]", reason="BAD_ARG"
+            )
+        if self.mesh_scale != 1.0 and self.fruit_meshes is None:
+            raise InvalidArgumentError("--mesh-scale needs --fruit-meshes", reason="BAD_ARG")
+
+    def command(self) -> str:
+        """The command line of this configuration, every option spelled out."""
+        parts = ["fruitmap bench completer", *(f"--species {s}" for s in self.species)]
+        parts += [f"--count {self.count}", f"--first-case {self.first_case}"]
+        parts += [f"--threads {self.threads}", f"--device {self.device}"]
+        parts += [f"--variants {','.join(self.variants)}", f"--repeats {self.repeats}"]
+        parts += [f"--prior {path}" for path in self.prior_files]
+        if not self.grpc:
+            parts.append("--no-grpc")
+        if self.fruit_meshes is not None:
+            parts += [f"--fruit-meshes {self.fruit_meshes}", f"--mesh-scale {self.mesh_scale:g}"]
+        return " ".join(parts)
+
+
+@dataclass(frozen=True)
+class CaseInfo:
+    """One benchmark case as the rows name it."""
+
+    species: str
+    case: str
+    seed: int
+    visibility: float
+    shape: str
+    points: int
+    views: int
+
+
+@dataclass
+class CaseRun:
+    """One variant's completion of one case: its time and its score, or why it failed."""
+
+    info: CaseInfo
+    variant: str
+    time_s: float
+    score: Score | None = None
+    error: str | None = None  # "REASON: message" of a FruitmapError, or "empty mesh"
+    repeat_times_s: list[float] | None = None
+    pose_difference: float | None = None  # gRPC only: max |T_grpc - T_in_process|
+
+    @property
+    def ok(self) -> bool:
+        return self.error is None
+
+    def value(self, key: str) -> Any:
+        return None if self.score is None else getattr(self.score, key)
+
+    def to_json(self) -> dict[str, Any]:
+        """The row of completer.json: the case, the variant, the time and the score's fields."""
+        row: dict[str, Any] = {**asdict(self.info), "variant": self.variant, "time_s": self.time_s}
+        if self.error is not None:
+            row["error"] = self.error
+        else:
+            row.update(asdict(self.score))
+        if self.repeat_times_s is not None:
+            row["repeat_times_s"] = self.repeat_times_s
+        if self.pose_difference is not None:
+            row["pose_difference"] = self.pose_difference
+        return row
+
+
+@dataclass(frozen=True)
+class VariantSummary:
+    """One species and variant over its cases: times over the successes, failures counted."""
+
+    cases: int
+    failed: int
+    median_time_s: float
+    mean_time_s: float
+    mean: dict[str, float]  # accuracy key -> mean over the successes
+    median: dict[str, float]
+
+    def to_json(self) -> dict[str, Any]:
+        entry: dict[str, Any] = {
+            "cases": self.cases,
+            "failed": self.failed,
+            "median_time_s": self.median_time_s,
+            "mean_time_s": self.mean_time_s,
+        }
+        for key in ACCURACY_KEYS:
+            entry[f"mean_{key}"] = self.mean[key]
+            entry[f"median_{key}"] = self.median[key]
+        return entry
+
+
+@dataclass(frozen=True)
+class GrpcOverhead:
+    median_ratio: float  # gRPC round trip / in-process time, median over the cases
+    max_pose_difference: float
+
+
+@dataclass
+class BenchmarkReport:
+    config: BenchmarkConfig
+    git_commit: str
+    date_utc: str
+    machine: str
+    duration_s: float
+    runs: list[CaseRun]
+    parameters: dict[str, dict[str, dict[str, Any]]]  # species -> variant -> parameters used
+    summary: dict[str, dict[str, VariantSummary]] = field(init=False)
+    grpc_overhead: dict[str, GrpcOverhead] = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.summary = summarise(self.runs)
+        self.grpc_overhead = grpc_overhead(self.runs)
+
+    def to_json(self) -> dict[str, Any]:
+        config = self.config
+        return {
+            "command": config.command(),
+            "config": asdict(config),
+            "date_utc": self.date_utc,
+            "machine": self.machine,
+            "git_commit": self.git_commit,
+            "torch_threads": config.threads,
+            "device": config.device,
+            "duration_s": self.duration_s,
+            "visibility_range": [
+                min(run.info.visibility for run in self.runs),
+                max(run.info.visibility for run in self.runs),
+            ],
+            "fruit_meshes": config.fruit_meshes,
+            "mesh_scale": config.mesh_scale,
+            "parameters": self.parameters,
+            "summary": {
+                species: {variant: entry.to_json() for variant, entry in variants.items()}
+                for species, variants in self.summary.items()
+            },
+            "grpc_overhead": {species: asdict(o) for species, o in self.grpc_overhead.items()},
+            "cases": [run.to_json() for run in self.runs],
+        }
+
+    def markdown(self) -> str:
+        """The summary table; with given meshes, also the table per mesh of the first variant."""
+        table = markdown_table(self.summary, self.grpc_overhead)
+        if self.config.fruit_meshes is not None:
+            table += "\nPer given shape (mean over its cases):\n\n" + shape_table(
+                self.runs, self.config.variants[0]
+            )
+        return table
+
+    def write(self, out: str | Path) -> tuple[Path, Path]:
+        """OUT/completer.json (every case) and OUT/completer.md (the tables)."""
+        out = Path(out)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "completer.json").write_text(json.dumps(self.to_json(), indent=2) + "\n")
+        (out / "completer.md").write_text(self.markdown())
+        return out / "completer.json", out / "completer.md"
+
+
+class CompleterBenchmark:
+    """Runs a `BenchmarkConfig`; `progress` receives a line per species and per case."""
+
+    def __init__(self, config: BenchmarkConfig, progress: Callable[[str], None] = print):
+        config.check()
+        self.config = config
+        self._progress = progress
+
+    def run(self) -> BenchmarkReport:
+        import torch
+
+        from fruitmap.evaluation.partial_fruit_cases import given_shapes
+
+        config = self.config
+        shapes = None
+        if config.fruit_meshes is not None:
+            shapes = given_shapes(config.fruit_meshes, config.mesh_scale)
+        commit = _git_commit()  # now: the code and priors below are loaded at this commit
+        torch.set_num_threads(config.threads)
+        priors = self._priors()
+        runs: list[CaseRun] = []
+        with self._remote() as remote:
+            started = time.perf_counter()
+            for species in config.species:
+                runs += self._species(species, priors[species], shapes, remote)
+        return BenchmarkReport(
+            config=config,
+            git_commit=commit,
+            date_utc=datetime.now(UTC).strftime("%Y-%m-%d %H:%M"),
+            machine=f"{platform.machine()} {platform.processor() or ''}".strip(),
+            duration_s=time.perf_counter() - started,
+            runs=runs,
+            parameters=self._parameters(),
+        )
+
+    def _priors(self) -> dict:
+        """The prior of each species: a --prior file for its species, else the shipped one."""
+        from fruitmap.priors.prior import load_prior
+
+        priors = {}
+        for path in self.config.prior_files:
+            prior = load_prior(path, device=self.config.device)
+            priors[prior.species] = prior
+        for name in self.config.species:
+            if name not in priors:
+                priors[name] = load_prior(name, device=self.config.device)
+        return priors
+
+    def _remote(self) -> _Remote:
+        """The gRPC worker of the full method's round trip, when one is asked for. A separate
+        process, as a deployed worker is: torch work on a second thread of this process slows
+        torch on every other thread (decision 020)."""
+        wanted = self.config.grpc and "full" in self.config.variants
+        return _Remote(self.config) if wanted else _Remote(None)
+
+    def _species(self, species: str, prior, shapes, remote: _Remote) -> list[CaseRun]:
+        from fruitmap.completer.pipeline import complete
+
+        def local(inp):
+            return complete(inp, prior, device=self.config.device)
+
+        generated = time.perf_counter()
+        cases = wire_cases(species, self.config.count, self.config.first_case, shapes)
+        self._progress(f"{species}: {len(cases)} cases in {time.perf_counter() - generated:.1f} s")
+        # One untimed completion each way first: lazy imports, caches, thread pools.
+        _attempt(cases[0], "full", local)
+        if remote.complete is not None:
+            _attempt(cases[0], "full", remote.complete)
+        runs: list[CaseRun] = []
+        for case in cases:
+            done: list[CaseRun] = []
+            for variant in self.config.variants:
+                if variant == "full" and remote.complete is not None:
+                    done += _full_pair(case, local, remote.complete, self.config.repeats)
+                else:
+                    done.append(_attempt(case, variant, local))
+            self._progress(
+                f"  {case.name} ({case.shape_source}) visibility {case.visibility:.2f}: "
+                + ", ".join(
+                    f"{run.variant} {_chamfer(run):.2f} mm {run.time_s:.2f} s" for run in done
+                )
+            )
+            runs += done
+        return runs
+
+    def _parameters(self) -> dict[str, dict[str, dict[str, Any]]]:
+        """Every parameter each variant used, per species (the species' defaults filled in)."""
+        from fruitmap.completer.pipeline import resolved_params
+
+        return {
+            species: {
+                variant: resolved_params(species, VARIANTS[variant]).model_dump()
+                for variant in self.config.variants
+            }
+            for species in self.config.species
+        }
+
+
+class _Remote:
+    """A local `fruitmap serve completer` and a client of it, or nothing (config None)."""
+
+    def __init__(self, config: BenchmarkConfig | None):
+        self._config = config
+        self._server = self._client = None
+        self.complete = None
+
+    def __enter__(self) -> _Remote:
+        if self._config is None:
+            return self
+        from fruitmap.clients.completer_client import CompleterClient
+        from fruitmap.local_server import start_server
+
+        config = self._config
+        args = ["--torch-threads", str(config.threads), "--device", config.device]
+        args += ["--max-concurrent", "1", "--grace-s", "0"]
+        for path in config.prior_files:
+            args += ["--prior", path]
+        self._server = start_server("completer", args, log_level="WARNING")
+        self._client = CompleterClient(self._server.address, timeout_s=600.0)
+        self.complete = self._client.complete
+        return self
+
+    def __exit__(self, *_exc) -> None:
+        if self._client is not None:
+            self._client.close()
+        if self._server is not None:
+            self._server.stop()
+
+
+def _chamfer(run: CaseRun) -> float:
+    return run.score.chamfer_mm if run.ok else float("nan")
+
+
+def _case_info(case) -> CaseInfo:
+    return CaseInfo(
+        species=case.species,
+        case=case.name,
+        seed=case.seed,
+        visibility=case.visibility,
+        shape=case.shape_source,
+        points=len(case.inp.points_world),
+        views=len(case.inp.views),
+    )
+
+
+def _attempt(case, variant: str, complete_fn) -> CaseRun:
+    """One completion of `case` with the parameters of `variant`, timed and scored."""
+    return _timed(case, variant, complete_fn)[0]
+
+
+def _timed(case, variant: str, complete_fn):
+    """(CaseRun, result or None) of one completion of `case` with `variant`'s parameters."""
+    inp = with_params(case.inp, VARIANTS[variant])
+    start = time.perf_counter()
+    try:
+        result = complete_fn(inp)
+    except FruitmapError as error:
+        failed = f"{error.reason}: {error}"
+        return CaseRun(_case_info(case), variant, time.perf_counter() - start, error=failed), None
+    time_s = time.perf_counter() - start
+    if len(result.faces) == 0:
+        return CaseRun(_case_info(case), variant, time_s, error="empty mesh"), result
+    return CaseRun(_case_info(case), variant, time_s, score=score(case, result)), result
+
+
+def _full_pair(case, local, remote, repeats: int) -> list[CaseRun]:
+    """The full method in-process and through gRPC, alternating `repeats` times; each run's
+    time is the median of its repeats (the machine is shared, so single timings are noisy)."""
+    local_times, remote_times = [], []
+    for _ in range(repeats):
+        local_run, result = _timed(case, "full", local)
+        remote_run, remote_result = _timed(case, "full", remote)
+        local_times.append(local_run.time_s)
+        remote_times.append(remote_run.time_s)
+    local_run.time_s, remote_run.time_s = np.median(local_times), np.median(remote_times)
+    local_run.repeat_times_s, remote_run.repeat_times_s = local_times, remote_times
+    remote_run.variant = GRPC_VARIANT
+    if result is not None and remote_result is not None:
+        remote_run.pose_difference = float(
+            np.abs(remote_result.T_world_object - result.T_world_object).max()
+        )
+    return [local_run, remote_run]
+
+
+def _mean(values) -> float:
+    values = [v for v in values if v is not None and np.isfinite(v)]
+    return float(np.mean(values)) if values else float("nan")
+
+
+def _median(values) -> float:
+    values = [v for v in values if v is not None and np.isfinite(v)]
+    return float(np.median(values)) if values else float("nan")
+
+
+def summarise(runs: list[CaseRun]) -> dict[str, dict[str, VariantSummary]]:
+    """Per species and variant (in the order they ran): median time, mean (and median)
+    accuracy, failures."""
+    summary: dict[str, dict[str, VariantSummary]] = {}
+    for species in dict.fromkeys(run.info.species for run in runs):
+        summary[species] = {}
+        for variant in dict.fromkeys(run.variant for run in runs):
+            group = [r for r in runs if r.info.species == species and r.variant == variant]
+            if not group:
+                continue
+            ok = [r for r in group if r.ok]
+            summary[species][variant] = VariantSummary(
+                cases=len(group),
+                failed=len(group) - len(ok),
+                median_time_s=_median([r.time_s for r in ok]),
+                mean_time_s=_mean([r.time_s for r in ok]),
+                mean={key: _mean([r.value(key) for r in ok]) for key in ACCURACY_KEYS},
+                median={key: _median([r.value(key) for r in ok]) for key in ACCURACY_KEYS},
+            )
+    return summary
+
+
+def grpc_overhead(runs: list[CaseRun]) -> dict[str, GrpcOverhead]:
+    """Pairwise gRPC / in-process time ratio of the full method, per species."""
+    overhead = {}
+    for species in dict.fromkeys(run.info.species for run in runs):
+        local = {r.info.case: r for r in runs if r.info.species == species and r.variant == "full"}
+        remote = [r for r in runs if r.info.species == species and r.variant == GRPC_VARIANT]
+        ratios = [
+            r.time_s / local[r.info.case].time_s
+            for r in remote
+            if r.ok and r.info.case in local and local[r.info.case].ok
+        ]
+        if ratios:
+            overhead[species] = GrpcOverhead(
+                median_ratio=float(np.median(ratios)),
+                max_pose_difference=max(r.pose_difference or 0.0 for r in remote),
+            )
+    return overhead
+
+
+def markdown_table(
+    summary: dict[str, dict[str, VariantSummary]], overhead: dict[str, GrpcOverhead]
+) -> str:
+    lines = [
+        "| species | variant | median (mean) time / fruit (s) | chamfer (mm) | F-score@5mm (%) "
+        "| E_rot (deg) | E_tran (mm) | failed |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for species, variants in summary.items():
+        for variant, e in variants.items():
+            mean, median = e.mean, e.median
+            lines.append(
+                f"| {species} | {variant} | {e.median_time_s:.3f} ({e.mean_time_s:.3f}) "
+                f"| {mean['chamfer_mm']:.2f} ({median['chamfer_mm']:.2f}) "
+                f"| {100 * mean['fscore']:.1f} ({100 * median['fscore']:.1f}) "
+                f"| {mean['rotation_error_deg']:.1f} ({median['rotation_error_deg']:.1f}) "
+                f"| {mean['translation_error_mm']:.1f} "
+                f"({median['translation_error_mm']:.1f}) | {e.failed}/{e.cases} |"
+            )
+    lines.append("")
+    lines.append(
+        "Accuracy columns: mean (median) over the cases; time: median (mean) over the cases of "
+        "each case's median over the repeats."
+    )
+    for species, o in overhead.items():
+        lines.append(
+            f"- {species}: gRPC round trip / in-process time, median over cases: "
+            f"{o.median_ratio:.3f} (max |T_grpc - T_in_process| = "
+            f"{o.max_pose_difference:.2g})"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def shape_table(runs: list[CaseRun], variant: str = "full") -> str:
+    """Per species and given shape, the `variant`'s mean accuracy and the fits' statuses."""
+    lines = [
+        f"| species | shape | cases | chamfer (mm) | F-score@5mm (%) | E_rot (deg) | E_tran (mm) "
+        f"| scale | statuses ({variant}) |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for species in dict.fromkeys(run.info.species for run in runs):
+        group = [r for r in runs if r.info.species == species and r.variant == variant]
+        for shape in dict.fromkeys(r.info.shape for r in group):
+            of_shape = [r for r in group if r.info.shape == shape]
+            ok = [r for r in of_shape if r.ok]
+            statuses = [r.score.status if r.ok else r.error.split(":")[0] for r in of_shape]
+            counts = ", ".join(f"{statuses.count(v)} {v}" for v in dict.fromkeys(statuses))
+            lines.append(
+                f"| {species} | {shape} | {len(of_shape)} "
+                f"| {_mean([r.value('chamfer_mm') for r in ok]):.2f} "
+                f"| {100 * _mean([r.value('fscore') for r in ok]):.1f} "
+                f"| {_mean([r.value('rotation_error_deg') for r in ok]):.1f} "
+                f"| {_mean([r.value('translation_error_mm') for r in ok]):.1f} "
+                f"| {_mean([r.value('scale') for r in ok]):.2f} | {counts} |"
+            )
+    return "\n".join(lines) + "\n"
+
+
+def _git_commit() -> str:
+    """The commit the bench ran on (with `-dirty` when files differ), or "" outside git."""
+    try:
+        return subprocess.run(
+            ["git", "describe", "--always", "--dirty"],
+            cwd=Path(__file__).resolve().parent,
+            capture_output=True,
+            text=True,
+            timeout=10,
+        ).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return ""
