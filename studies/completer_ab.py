@@ -1,23 +1,23 @@
 """A/B of two priors or two parameter sets on the benchmark cases, interleaved per case.
 
-Usage: .venv/bin/python scripts/completer_ab.py --species sweet_pepper [--first-case 0]
+Usage: .venv/bin/python studies/completer_ab.py --species sweet_pepper [--first-case 0]
        [--count 20] [--repeats 3] [--prior-a FILE] [--prior-b FILE]
        [--params-a JSON] [--params-b JSON] [--threads 2]
 
-This host's speed drifts by up to 30 % within minutes, so two benchmark runs one after the other
-can differ more than the change under test. Here every case is completed A, B, A, B, ...
-(`--repeats` times each, in one process, wire-format input as in `fruitmap bench completer`);
-the drift hits both arms alike. Prints one markdown row per arm: median and mean time per fruit
-(each fruit's median over the repeats), the median of the per-case time ratios B / A, median LM
-iterations, and the mean (median) chamfer, F-score@5mm, E_rot and E_tran. Priors default to
-the shipped one; params are `CompletionParams` overrides, e.g.
-'{"relative_decrease_tolerance": 0.01}'.
+Supports decisions 010 (latent weight), 011 (CPU sampling and LM stop), 012 (restarts) and
+018 (decoder size) in docs/decisions/. This host's speed drifts by up to 30 % within minutes,
+so two benchmark runs one after the other can differ more than the change under test. Here
+every case is completed A, B, A, B, ... (`--repeats` times each, in one process, wire-format
+input as in `fruitmap bench completer`); the drift hits both arms alike. Prints one markdown row
+per arm: median and mean time per fruit (each fruit's median over the repeats), the median of
+the per-case time ratios B / A, median LM iterations, and the mean (median) chamfer,
+F-score@5mm, E_rot and E_tran. Priors default to the shipped one; params are CompletionParams
+overrides, e.g. '{"relative_decrease_tolerance": 0.01}'.
 """
 
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import statistics
 
@@ -27,11 +27,9 @@ import numpy as np
 def main() -> None:
     import torch
 
+    from fruitmap.completer.parameters import CompletionParams
     from fruitmap.completer.pipeline import complete
-    from fruitmap.completer.request_codec import input_from_request, request_from_input
-    from fruitmap.completer.types import CompletionParams
-    from fruitmap.evaluation import metrics
-    from fruitmap.evaluation.partial_fruit_cases import partial_fruit_cases
+    from fruitmap.evaluation.harness import score, wire_cases, with_params
     from fruitmap.priors.prior import load_prior
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -49,15 +47,12 @@ def main() -> None:
     arms = {}
     for arm in ("a", "b"):
         prior = load_prior(getattr(args, f"prior_{arm}") or args.species)
-        overrides = json.loads(getattr(args, f"params_{arm}"))
-        arms[arm] = (prior, dataclasses.replace(CompletionParams(), **overrides))
-    cases = partial_fruit_cases(args.species, args.count, args.first_case)
-    for case in cases:
-        case.inp = input_from_request(request_from_input(case.inp))
+        arms[arm] = (prior, CompletionParams(**json.loads(getattr(args, f"params_{arm}"))))
+    cases = wire_cases(args.species, args.count, args.first_case)
 
     def run(case, arm):
         prior, params = arms[arm]
-        return complete(dataclasses.replace(case.inp, params=params), prior)
+        return complete(with_params(case.inp, params), prior)
 
     for arm in arms:  # untimed warm-up: lazy imports, caches, thread pools
         run(cases[0], arm)
@@ -70,15 +65,15 @@ def main() -> None:
                 last[arm] = run(case, arm)
                 times[arm].append(last[arm].timings["total_s"])
         for arm, result in last.items():
-            shape = metrics.shape_metrics((result.vertices_world, result.faces), case.mesh_world)
+            s = score(case, result)
             rows[arm].append(
                 (
                     statistics.median(times[arm]),
                     result.iterations,
-                    shape["chamfer_mm"],
-                    100.0 * shape["fscore"],
-                    metrics.rotation_error_deg(result.T_world_object, case.T_world_object),
-                    metrics.translation_error_mm(result.T_world_object, case.T_world_object),
+                    s.chamfer_mm,
+                    100.0 * s.fscore,
+                    s.rotation_error_deg,
+                    s.translation_error_mm,
                 )
             )
     a, b = np.array(rows["a"]), np.array(rows["b"])

@@ -1,16 +1,17 @@
 """Does the "mesh the views rule out" check survive camera pose errors? The study behind its rule.
 
-Usage: .venv/bin/python scripts/completer_camera_error_study.py --species strawberry
+Usage: .venv/bin/python studies/completer_camera_error_study.py --species strawberry
        [--count 20] [--errors-mm 0,3,5,10] [--fruit-meshes DIR [--mesh-scale 0.5]]
 
-For every `fruitmap bench completer` case (or, with --fruit-meshes, the cases around those
-meshes, as `bench completer --fruit-meshes` builds them): each view's camera is moved by the
-given distance in a seeded random direction, the points are fused again with the moved poses
-(as a mapper using those poses would), and the fruit is completed (wire-format input, default
-parameters). Per error, prints the median and largest contradicted fraction of the meshes and
-of the points, the largest excess (mesh minus points), the mean chamfer, and how many fits each
-rule flags: "mesh > 0.2" (the first rule) and "mesh - points > 0.15" (the default), with the
-chamfers of the flagged fits.
+Supports decision 016 (docs/decisions/016-contradicted-excess.md). For every `fruitmap bench
+completer` case (or, with --fruit-meshes, the cases around those meshes, as `bench completer
+--fruit-meshes` builds them): each view's camera is moved by the given distance in a seeded
+random direction, the points are fused again with the moved poses (as a mapper using those
+poses would), and the fruit is completed (wire-format input, default parameters). Per error,
+prints the median and largest contradicted fraction of the meshes and of the points, the
+largest excess (mesh minus points), the mean chamfer, and how many fits each rule flags:
+"mesh > 0.2" (the first rule) and "mesh - points > 0.15" (the default), with the chamfers of
+the flagged fits.
 """
 
 from __future__ import annotations
@@ -23,9 +24,8 @@ def main() -> None:
     import torch
 
     from fruitmap.completer.pipeline import complete
-    from fruitmap.completer.request_codec import input_from_request, request_from_input
     from fruitmap.evaluation.camera_error import with_camera_error
-    from fruitmap.evaluation.metrics import shape_metrics
+    from fruitmap.evaluation.harness import as_sent, score
     from fruitmap.evaluation.partial_fruit_cases import given_shapes, partial_fruit_cases
     from fruitmap.priors.prior import load_prior
 
@@ -41,6 +41,7 @@ def main() -> None:
 
     shapes = given_shapes(args.fruit_meshes, args.mesh_scale) if args.fruit_meshes else None
     prior = load_prior(args.species)
+    # Not the wire cases: the camera error moves the views before they are sent.
     cases = partial_fruit_cases(args.species, args.count, 0, shapes)
     print(
         "| error mm | mesh median / max | points median / max | excess max | chamfer mm "
@@ -51,11 +52,10 @@ def main() -> None:
         mesh, points, chamfer = [], [], []
         for case in cases:
             moved = with_camera_error(case.inp, error_mm / 1000.0, case.seed)
-            result = complete(input_from_request(request_from_input(moved)), prior)
-            shape = shape_metrics((result.vertices_world, result.faces), case.mesh_world)
+            result = complete(as_sent(moved), prior)
             mesh.append(result.contradicted_fraction)
             points.append(result.points_contradicted_fraction)
-            chamfer.append(shape["chamfer_mm"])
+            chamfer.append(score(case, result).chamfer_mm)
         mesh, points, chamfer = np.array(mesh), np.array(points), np.array(chamfer)
         first, default = mesh > 0.2, mesh - points > 0.15
 

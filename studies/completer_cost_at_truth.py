@@ -1,15 +1,16 @@
 """Is a bad fit the solver's fault or the objective's? Fit again, starting at the true pose.
 
-Usage: .venv/bin/python scripts/completer_cost_at_truth.py --species strawberry --first-case 1000
+Usage: .venv/bin/python studies/completer_cost_at_truth.py --species strawberry --first-case 1000
        [--count 20] [--variants full,no_depth] [--threads 2] [--starts K]
 
-For each `fruitmap bench completer` case (wire-format input, as the benchmark completes it) and
-variant, the completer runs twice: from its own initialisation, and from the true pose with the
-mean latent (`complete(..., start_T_world_object=...)`). Same rays, same points, same terms.
-If the fit from the truth ends at a LOWER cost than the default fit, the default fit missed a
-better minimum (initialisation or solver); if it ends HIGHER while being closer to the truth,
-the objective itself prefers the wrong pose (data or prior). Prints one markdown row per case
-and variant: E_rot, chamfer and final cost of both fits, and the per-term costs.
+Supports decision 012 (docs/decisions/012-restarts-of-mostly-unseen-fruits.md). For each
+`fruitmap bench completer` case (wire-format input, as the benchmark completes it) and variant,
+the completer runs twice: from its own initialisation, and from the true pose with the mean
+latent (`complete(..., start_T_world_object=...)`). Same rays, same points, same terms. If the
+fit from the truth ends at a LOWER cost than the default fit, the default fit missed a better
+minimum (initialisation or solver); if it ends HIGHER while being closer to the truth, the
+objective itself prefers the wrong pose (data or prior). Prints one markdown row per case and
+variant: E_rot, chamfer and final cost of both fits, and the per-term costs.
 
 With `--starts K` the joint fit also runs from each of the K rotation hypotheses of the
 initialisation (upright and K - 1 tilted by 30 degrees; the box-based centre and scale, the mean
@@ -20,19 +21,13 @@ lowest cost find the true pose?
 from __future__ import annotations
 
 import argparse
-import dataclasses
-
-from fruitmap.cli.bench_completer import VARIANTS
 
 
 def main() -> None:
     import torch
 
     from fruitmap.completer.pipeline import complete, rotation_start_poses
-    from fruitmap.completer.request_codec import input_from_request, request_from_input
-    from fruitmap.completer.types import CompletionParams
-    from fruitmap.evaluation import metrics
-    from fruitmap.evaluation.partial_fruit_cases import partial_fruit_cases
+    from fruitmap.evaluation.harness import VARIANTS, score, wire_cases, with_params
     from fruitmap.priors.prior import load_prior
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -53,20 +48,16 @@ def main() -> None:
         f"| terms default | terms from truth{multi} |"
     )
     print("|---|---|---|---|---|---|---|---|" + ("---|" if args.starts else ""))
-    for case in partial_fruit_cases(args.species, args.count, args.first_case):
-        wire = input_from_request(request_from_input(case.inp))
+    for case in wire_cases(args.species, args.count, args.first_case):
         for variant in variants:
-            params = dataclasses.replace(CompletionParams(), **VARIANTS[variant])
-            inp = dataclasses.replace(wire, params=params)
+            inp = with_params(case.inp, VARIANTS[variant])
             cells = []
             for start in (None, case.T_world_object):
                 result = complete(inp, prior, start_T_world_object=start)
-                mesh = (result.vertices_world, result.faces)
-                shape = metrics.shape_metrics(mesh, case.mesh_world)
-                rotation = metrics.rotation_error_deg(result.T_world_object, case.T_world_object)
+                s = score(case, result)
                 cost = sum(result.term_costs.values())
                 terms = " ".join(f"{k} {v:.2e}" for k, v in sorted(result.term_costs.items()))
-                cells.append((rotation, shape["chamfer_mm"], cost, terms))
+                cells.append((s.rotation_error_deg, s.chamfer_mm, cost, terms))
             (r0, c0, k0, t0), (r1, c1, k1, t1) = cells
             extra = ""
             if args.starts:
@@ -75,7 +66,7 @@ def main() -> None:
                     for start in rotation_start_poses(inp, prior, args.starts)
                 ]
                 best = min(fits, key=lambda fit: sum(fit.term_costs.values()))
-                rotation = metrics.rotation_error_deg(best.T_world_object, case.T_world_object)
+                rotation = score(case, best).rotation_error_deg
                 extra = f" {rotation:.1f}, {sum(best.term_costs.values()):.3e} |"
             print(
                 f"| {case.name} | {case.visibility:.2f} | {variant} | {r0:.1f} / {r1:.1f} "

@@ -1,20 +1,19 @@
 """Many large CompleteRequests at once against one worker: answers and the worker's peak memory.
 
-Usage: .venv/bin/python scripts/completer_large_requests_probe.py [--calls 20] [--points 5000000]
-       [--port 50991]
+Usage: .venv/bin/python studies/completer_large_requests_probe.py [--calls 20] [--points 5000000]
 
-Starts `fruitmap serve completer --max-concurrent 1` (8 gRPC handler threads by default), sends
-`--calls` requests at once, each carrying `--points` float32 points (5M: 57 MiB, under the
-64 MiB limit) and the two views of the test sphere, and prints how the calls ended and the
-worker's peak resident memory (sampled every 20 ms). What it shows: whether requests beyond the
-concurrency limit are turned away (RESOURCE_EXHAUSTED, WORKER_BUSY) without the worker holding
-all their messages at once.
+Supports decision 021 (docs/decisions/021-request-limits.md). Starts `fruitmap serve completer
+--max-concurrent 1` (8 gRPC handler threads by default) on a free port, sends `--calls` requests
+at once, each carrying `--points` float32 points (5M: 57 MiB, under the 64 MiB limit) and the
+two views of the test sphere, and prints how the calls ended and the worker's peak resident
+memory (sampled every 20 ms). What it shows: whether requests beyond the concurrency limit are
+turned away (RESOURCE_EXHAUSTED, WORKER_BUSY) without the worker holding all their messages at
+once.
 """
 
 from __future__ import annotations
 
 import argparse
-import subprocess
 import sys
 import threading
 import time
@@ -38,27 +37,19 @@ def main() -> None:
     from completer_fixtures import sphere_input
 
     from fruitmap.completer.request_codec import request_from_input
+    from fruitmap.local_server import start_server
     from fruitmap.rpc import arrays
     from fruitmap.v1 import completer_pb2_grpc
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--calls", type=int, default=20)
     parser.add_argument("--points", type=int, default=5_000_000)
-    parser.add_argument("--port", type=int, default=50991)
     args = parser.parse_args()
 
-    fruitmap_cli = Path(sys.executable).with_name("fruitmap")
-    command = [str(fruitmap_cli), "serve", "completer", "--port", str(args.port)]
-    worker = subprocess.Popen(
-        [*command, "--max-concurrent", "1"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
-    )
-    try:
-        channel = grpc.insecure_channel(f"127.0.0.1:{args.port}")
-        grpc.channel_ready_future(channel).result(timeout=60)
-        channel.close()
-        time.sleep(10)  # the warm-up completions run after the port opens
-        idle_mib = _rss_mib(worker.pid)
-
+    # SERVING comes after the warm-up completions, so the worker is idle from here on.
+    with start_server("completer", ["--max-concurrent", "1"], log_level="WARNING") as worker:
+        pid = worker.process.pid
+        idle_mib = _rss_mib(pid)
         request = request_from_input(sphere_input(), request_id="large")
         rng = np.random.default_rng(0)
         points = rng.normal(scale=0.02, size=(args.points, 3)) + np.array([0.1, 0.0, 1.0])
@@ -69,14 +60,14 @@ def main() -> None:
 
         def watch() -> None:
             while not done.is_set():
-                peak[0] = max(peak[0], _rss_mib(worker.pid))
+                peak[0] = max(peak[0], _rss_mib(pid))
                 time.sleep(0.02)
 
         answers: list[str] = []
 
         def call() -> None:
             options = [("grpc.max_send_message_length", 64 * 2**20)]
-            with grpc.insecure_channel(f"127.0.0.1:{args.port}", options=options) as channel:
+            with grpc.insecure_channel(worker.address, options=options) as channel:
                 stub = completer_pb2_grpc.CompleterServiceStub(channel)
                 try:
                     stub.Complete(request, timeout=120)
@@ -96,9 +87,6 @@ def main() -> None:
             f"| {args.calls} | {request.ByteSize() / 2**20:.1f} | {dict(Counter(answers))} "
             f"| {time.perf_counter() - start:.1f} | {idle_mib:.0f} | {peak[0]:.0f} |"
         )
-    finally:
-        worker.terminate()
-        worker.wait()
 
 
 if __name__ == "__main__":

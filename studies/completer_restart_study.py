@@ -1,36 +1,35 @@
 """When should the completer refit a fruit from several rotations? The study behind the default.
 
-Usage: .venv/bin/python scripts/completer_restart_study.py --species strawberry
+Usage: .venv/bin/python studies/completer_restart_study.py --species strawberry
        [--sets 0,1000,2000] [--count 20] [--rotations 5] [--thresholds 0.4,0.45,0.5,0.55,0.6]
 
-For every `fruitmap bench completer` case of the given sets (wire-format input): one fit with
-restarts off, its observed fraction, and one fit from each of the `--rotations` starts (upright
-and tilted by 30 degrees all around; `complete(..., start_T_world_object=...)`). Then, offline,
-each threshold t is the policy "below an observed fraction of t, keep the lowest-cost plausible
-fit among the first one and the rotation fits". Prints, per threshold and set, the mean E_rot,
-the mean chamfer and the mean number of full fits per fruit.
+Supports decision 012 (docs/decisions/012-restarts-of-mostly-unseen-fruits.md). For every
+`fruitmap bench completer` case of the given sets (wire-format input): one fit with restarts
+off, its observed fraction, and one fit from each of the `--rotations` starts (upright and
+tilted by 30 degrees all around; `complete(..., start_T_world_object=...)`). Then, offline, each
+threshold t is the policy "below an observed fraction of t, keep the lowest-cost plausible fit
+among the first one and the rotation fits". Prints, per threshold and set, the mean E_rot, the
+mean chamfer and the mean number of full fits per fruit.
 
 The offline policy differs from the pipeline's restarts in two details: each rotation fit here
 is a separate completion (so an implausible one is itself refitted from upright, and rays are
 drawn anew with the same seed), while the pipeline re-solves its one problem from each start.
-`scripts/completer_ab.py --params-a '{"restart_below_coverage": 0.0}'` measures the pipeline.
+`studies/completer_ab.py --params-a '{"restart_below_coverage": 0.0}'` measures the pipeline.
 """
 
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import statistics
 
 
 def main() -> None:
     import torch
 
+    from fruitmap.completer.parameters import CompletionParams
     from fruitmap.completer.pipeline import complete, rotation_start_poses
-    from fruitmap.completer.request_codec import input_from_request, request_from_input
-    from fruitmap.completer.types import CompletionParams, CompletionStatus
-    from fruitmap.evaluation import metrics
-    from fruitmap.evaluation.partial_fruit_cases import partial_fruit_cases
+    from fruitmap.completer.types import CompletionStatus
+    from fruitmap.evaluation.harness import score, wire_cases, with_params
     from fruitmap.priors.prior import load_prior
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -43,27 +42,23 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     prior = load_prior(args.species)
-    no_restart = dataclasses.replace(CompletionParams(), restart_below_coverage=0.0)
+    no_restart = CompletionParams(restart_below_coverage=0.0)
     sets = [int(first) for first in args.sets.split(",")]
     thresholds = [float(t) for t in args.thresholds.split(",")]
 
     fits: dict[int, list] = {}  # set -> per case: (observed fraction, [fit records])
     for first in sets:
         fits[first] = []
-        for case in partial_fruit_cases(args.species, args.count, first):
-            inp = dataclasses.replace(
-                input_from_request(request_from_input(case.inp)), params=no_restart
-            )
+        for case in wire_cases(args.species, args.count, first):
+            inp = with_params(case.inp, no_restart)
 
             def record(result, case=case):
-                mesh = (result.vertices_world, result.faces)
+                s = score(case, result)
                 return {
                     "cost": sum(result.term_costs.values()),
                     "plausible": result.status is not CompletionStatus.IMPLAUSIBLE,
-                    "rotation": metrics.rotation_error_deg(
-                        result.T_world_object, case.T_world_object
-                    ),
-                    "chamfer": metrics.shape_metrics(mesh, case.mesh_world)["chamfer_mm"],
+                    "rotation": s.rotation_error_deg,
+                    "chamfer": s.chamfer_mm,
                 }
 
             first_fit = complete(inp, prior)

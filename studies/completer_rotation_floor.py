@@ -1,13 +1,12 @@
 """How well can the shape prior pin a fruit's +z axis at all? Fits to complete, clean surfaces.
 
-Usage: .venv/bin/python scripts/completer_rotation_floor.py [--count 20] [--threads 2]
+Usage: .venv/bin/python studies/completer_rotation_floor.py [--count 20] [--threads 2]
 
-For the `fruitmap bench completer` cases, the completer (default parameters, points only: no
-views) is given 2000 points sampled from the WHOLE true surface at the true pose, without noise
-or occlusion. What remains of the rotation error is the prior's own ambiguity: our procedural
-fruits bend (up to ~13 degrees at the tip), and a tilted, less bent shape explains the same
-surface. Prints, per species, the mean (median) E_rot, chamfer and F-score@5mm against the true
-shape, and the E_rot of every case.
+Supports decision 019 (docs/decisions/019-procedural-bend-is-a-bow.md). For the `fruitmap bench
+completer` cases, the completer (default parameters, points only: no views) is given 2000 points
+sampled from the WHOLE true surface at the true pose, without noise or occlusion. What remains
+of the rotation error is the prior's own ambiguity. Prints, per species, the mean (median)
+E_rot, chamfer and F-score@5mm against the true shape, and the E_rot of every case.
 """
 
 from __future__ import annotations
@@ -21,8 +20,9 @@ def main() -> None:
     import torch
 
     from fruitmap.completer.pipeline import complete
-    from fruitmap.completer.types import CompletionInput, CompletionParams
-    from fruitmap.evaluation import metrics
+    from fruitmap.completer.types import CompletionInput
+    from fruitmap.evaluation.harness import score
+    from fruitmap.evaluation.metrics import sample_surface
     from fruitmap.evaluation.partial_fruit_cases import partial_fruit_cases
     from fruitmap.priors.prior import load_prior
 
@@ -38,11 +38,9 @@ def main() -> None:
         prior = load_prior(species)
         rows = []
         for case in partial_fruit_cases(species, args.count):
-            points = metrics.sample_surface(case.mesh_world, 2000, np.random.default_rng(0))
-            result = complete(CompletionInput(species, points, [], CompletionParams()), prior)
-            shape = metrics.shape_metrics((result.vertices_world, result.faces), case.mesh_world)
-            rotation = metrics.rotation_error_deg(result.T_world_object, case.T_world_object)
-            rows.append((rotation, shape["chamfer_mm"], 100 * shape["fscore"]))
+            points = sample_surface(case.mesh_world, 2000, np.random.default_rng(0))
+            s = score(case, complete(CompletionInput(species, points), prior))
+            rows.append((s.rotation_error_deg, s.chamfer_mm, 100 * s.fscore))
         a = np.array(rows)
         cells = " | ".join(f"{a[:, i].mean():.2f} ({np.median(a[:, i]):.2f})" for i in range(3))
         per_case = " ".join(f"{r:.0f}" for r in a[:, 0])

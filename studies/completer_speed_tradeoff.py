@@ -1,13 +1,14 @@
 """Completer speed against accuracy: the default sampling against the paper's.
 
-Usage: .venv/bin/python scripts/completer_speed_tradeoff.py [--count 20] [--threads 2]
+Usage: .venv/bin/python studies/completer_speed_tradeoff.py [--count 20] [--threads 2]
        [--first-case 0]
 
-Runs the `fruitmap bench completer` cases (wire-format input, as the benchmark completes them)
-with the default parameters and with the paper's pixels and ray samples (and the earlier
-defaults' rotation hypotheses and LM tolerance), all with our latent weight, and prints
-one markdown row per (species, setting): median wall time per fruit, median LM iterations, mean
-(median) chamfer, F-score@5mm, E_rot and E_tran.
+Supports decision 011 (docs/decisions/011-cpu-sampling-and-lm-stop.md). Runs the `fruitmap
+bench completer` cases (wire-format input, as the benchmark completes them) with the default
+parameters and with the paper's pixels and ray samples (and the earlier defaults' rotation
+hypotheses and LM tolerance), all with our latent weight, and prints one markdown row per
+(species, setting): median wall time per fruit, median LM iterations, mean (median) chamfer,
+F-score@5mm, E_rot and E_tran.
 """
 
 from __future__ import annotations
@@ -38,11 +39,9 @@ SETTINGS = {
 def main() -> None:
     import torch
 
+    from fruitmap.completer.parameters import CompletionParams
     from fruitmap.completer.pipeline import complete
-    from fruitmap.completer.request_codec import input_from_request, request_from_input
-    from fruitmap.completer.types import CompletionParams
-    from fruitmap.evaluation import metrics
-    from fruitmap.evaluation.partial_fruit_cases import partial_fruit_cases
+    from fruitmap.evaluation.harness import score, wire_cases, with_params
     from fruitmap.priors.prior import load_prior
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -59,28 +58,19 @@ def main() -> None:
     print("|---|---|---|---|---|---|---|---|")
     for species in args.species:
         prior = load_prior(species)
-        cases = partial_fruit_cases(species, args.count, args.first_case)
-        for case in cases:
-            case.inp = input_from_request(request_from_input(case.inp))
+        cases = wire_cases(species, args.count, args.first_case)
         complete(cases[0].inp, prior)  # warm-up
         for name, overrides in SETTINGS.items():
             times, iterations, rows = [], [], []
             for case in cases:
-                case.inp.params = CompletionParams(**overrides)
+                inp = with_params(case.inp, CompletionParams(**overrides))
                 started = time.perf_counter()
-                result = complete(case.inp, prior)
+                result = complete(inp, prior)
                 times.append(time.perf_counter() - started)
                 iterations.append(result.iterations)
-                shape = metrics.shape_metrics(
-                    (result.vertices_world, result.faces), case.mesh_world
-                )
+                s = score(case, result)
                 rows.append(
-                    (
-                        shape["chamfer_mm"],
-                        100 * shape["fscore"],
-                        metrics.rotation_error_deg(result.T_world_object, case.T_world_object),
-                        metrics.translation_error_mm(result.T_world_object, case.T_world_object),
-                    )
+                    (s.chamfer_mm, 100 * s.fscore, s.rotation_error_deg, s.translation_error_mm)
                 )
             a = np.array(rows)
             mean, med = a.mean(axis=0), np.median(a, axis=0)

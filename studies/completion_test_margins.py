@@ -6,7 +6,8 @@ A test that asserts the outcome of one fit holds on every machine only if the ou
 hinge on rounding. Changing the fit's seed (which pixels are sampled, which points are kept)
 perturbs a fit far more than another CPU's rounding does, so an assertion that holds for every
 seed of 0..N-1 has a margin that rounding cannot cross; one that fails for some seed is a
-chaotic case and belongs in a benchmark with its rate (docs/decisions/001-portable-tests.md).
+chaotic case and belongs in a benchmark with its rate. Supports decision 001
+(docs/decisions/001-portable-tests.md).
 
 Prints, per scenario of the suite, each asserted quantity's minimum and maximum over the seeds
 and how many seeds broke the assertion.
@@ -15,7 +16,6 @@ and how many seeds broke the assertion.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 
 import numpy as np
 
@@ -24,12 +24,9 @@ def _scenarios():
     """(name, species, input builder, {quantity: (threshold test, label)}) for each scenario."""
     import trimesh
 
-    from fruitmap.completer.request_codec import input_from_request, request_from_input
     from fruitmap.evaluation.camera_error import with_camera_error
+    from fruitmap.evaluation.harness import as_sent as wire
     from fruitmap.evaluation.partial_fruit_cases import make_case
-
-    def wire(inp):
-        return input_from_request(request_from_input(inp))
 
     capsule = trimesh.creation.capsule(height=0.16, radius=0.02, count=[16, 16])
     capsule.apply_translation(-0.5 * capsule.bounds.sum(axis=0))
@@ -49,9 +46,9 @@ def _scenarios():
 def main() -> None:
     import torch
 
+    from fruitmap.completer.parameters import CompletionParams
     from fruitmap.completer.pipeline import complete
-    from fruitmap.completer.types import CompletionParams
-    from fruitmap.evaluation import metrics
+    from fruitmap.evaluation.harness import score, with_params
     from fruitmap.priors.prior import load_prior
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -66,10 +63,10 @@ def main() -> None:
         values: dict[str, list[float]] = {}
         for seed in range(args.seeds):
             for restarts in (False, True):
-                params = dataclasses.replace(inp.params or CompletionParams(), seed=seed)
+                params = CompletionParams(seed=seed)
                 if not restarts:
-                    params = dataclasses.replace(params, restart_below_coverage=0.0)
-                result = complete(dataclasses.replace(inp, params=params), prior)
+                    params = params.updated(restart_below_coverage=0.0)
+                result = complete(with_params(inp, params), prior)
                 tag = "restarted" if restarts else "single"
                 got = {
                     f"{tag} implausible": float(result.status.value == "implausible"),
@@ -83,12 +80,9 @@ def main() -> None:
                     f"{tag} cost": float(sum(result.term_costs.values())),
                 }
                 if case is not None:
-                    got[f"{tag} E_rot deg"] = metrics.rotation_error_deg(
-                        result.T_world_object, case.T_world_object
-                    )
-                    got[f"{tag} chamfer mm"] = metrics.shape_metrics(
-                        (result.vertices_world, result.faces), case.mesh_world
-                    )["chamfer_mm"]
+                    scored = score(case, result)
+                    got[f"{tag} E_rot deg"] = scored.rotation_error_deg
+                    got[f"{tag} chamfer mm"] = scored.chamfer_mm
                 for key, value in got.items():
                     values.setdefault(key, []).append(value)
             print(f"{name}: seed {seed} done", flush=True)

@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
-# Decoder architecture study (docs/priors.md): the same reduced training budget for every
-# architecture (30 procedural sweet peppers, seeds 0..29, 200 epochs of 4 shapes x 2048 samples),
-# then a known-pose latent fit to 10 held-out shapes each, then `fruitmap bench decoder` for the
-# cost. Two trainings run at a time, one torch thread each. Usage: scripts/decoder_study.sh [OUT]
+# Decoder architecture study, supporting decision 018 (docs/decisions/018-decoder-size.md): the
+# same reduced training budget for every architecture (30 procedural sweet peppers, seeds 0..29,
+# 200 epochs of 4 shapes x 2048 samples), then a known-pose latent fit to 10 held-out shapes
+# each, then `fruitmap bench decoder` for the cost. Two trainings run at a time, one torch
+# thread each. Usage: studies/decoder_study.sh [OUT]
 set -euo pipefail
 out=${1:-study_out/decoder}
 mkdir -p "$out"

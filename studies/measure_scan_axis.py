@@ -1,9 +1,10 @@
 """How often the automatic up-axis rule of scan import finds +z of a randomly rotated fruit.
 
-    .venv/bin/python scripts/measure_scan_axis.py [--count 100]
+    .venv/bin/python studies/measure_scan_axis.py [--count 100]
 
-Procedural fruits with held-out seeds, each rotated by a random rotation (seeded) and shifted,
-then `find_scan_frame` without an up axis; prints the angle between the found and the true +z.
+Supports decision 022 (docs/decisions/022-scan-up-axis-rule.md). Procedural fruits with
+held-out seeds, each rotated by a random rotation (seeded) and shifted, then `find_scan_frame`
+without an up axis; prints the angle between the found and the true +z.
 """
 
 from __future__ import annotations

@@ -1,6 +1,8 @@
 """Measures how torch work on the main thread slows completions on another thread.
 
-Usage: .venv/bin/python scripts/openmp_team_effect.py [--threads 2] [--repeats 5]
+Usage: .venv/bin/python studies/openmp_team_effect.py [--threads 2] [--repeats 5]
+
+Supports decision 020 (docs/decisions/020-completion-threads.md).
 
 Each repeat starts two fresh interpreters that complete the first 4 sweet-pepper bench cases on a
 second thread (like a worker's completion thread): in one the main thread never ran torch work,
@@ -21,13 +23,11 @@ import json, statistics, sys, threading, time
 import torch
 torch.set_num_threads(int(sys.argv[1]))
 from fruitmap.completer.pipeline import complete
-from fruitmap.completer.request_codec import input_from_request, request_from_input
-from fruitmap.evaluation.partial_fruit_cases import partial_fruit_cases
+from fruitmap.evaluation.harness import wire_cases
 from fruitmap.priors.meshing import mesh_from_latent
 from fruitmap.priors.prior import load_prior
 prior = load_prior("sweet_pepper")
-cases = partial_fruit_cases("sweet_pepper", 4)
-inputs = [input_from_request(request_from_input(case.inp)) for case in cases]
+inputs = [case.inp for case in wire_cases("sweet_pepper", 4)]
 if sys.argv[2] == "main-op-first":
     # What the worker's warm-up once did on the main thread before serving from another one.
     mesh_from_latent(prior, prior.latent_mean, prior.radius_bound_m / 10)

@@ -17,7 +17,6 @@ Supports docs/decisions/001-portable-tests.md.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 
 import numpy as np
 
@@ -32,16 +31,14 @@ VARIANTS = {
 def _record(result, case, prior, excess_bound: float) -> dict:
     from fruitmap.completer import plausibility
     from fruitmap.completer.initialisation import mean_shape_extent
-    from fruitmap.evaluation import metrics
+    from fruitmap.evaluation.harness import score
     from fruitmap.species import species_info
 
     bounds = plausibility.bounds_for(
         species_info(case.species).height_range_m, mean_shape_extent(prior).height_m
     )
-    axis = metrics.rotation_error_deg(result.T_world_object, case.T_world_object)
-    chamfer = metrics.shape_metrics((result.vertices_world, result.faces), case.mesh_world)[
-        "chamfer_mm"
-    ]
+    scored = score(case, result)
+    axis, chamfer = scored.rotation_error_deg, scored.chamfer_mm
     return {
         "case": case.name,
         "visibility": case.visibility,
@@ -79,10 +76,9 @@ def _summary(records: list[dict]) -> str:
 def main() -> None:
     import torch
 
-    from fruitmap.completer.pipeline import complete
-    from fruitmap.completer.request_codec import input_from_request, request_from_input
-    from fruitmap.completer.types import CompletionParams
-    from fruitmap.evaluation.partial_fruit_cases import partial_fruit_cases
+    from fruitmap.completer.parameters import CompletionParams
+    from fruitmap.completer.pipeline import complete, resolved_params
+    from fruitmap.evaluation.harness import wire_cases, with_params
     from fruitmap.priors.prior import load_prior
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -101,15 +97,15 @@ def main() -> None:
         prior = load_prior(species)
         records: dict[str, list[dict]] = {name: [] for name in VARIANTS[species]}
         for first in (int(s) for s in args.sets.split(",")):
-            for case in partial_fruit_cases(species, args.count, first):
-                inp = input_from_request(request_from_input(case.inp))
+            for case in wire_cases(species, args.count, first):
                 for seed in seeds:
                     for name, threshold in VARIANTS[species].items():
-                        params = dataclasses.replace(CompletionParams(), seed=seed)
+                        params = CompletionParams(seed=seed)
                         if threshold is not None:
-                            params = dataclasses.replace(params, restart_below_coverage=threshold)
-                        result = complete(dataclasses.replace(inp, params=params), prior)
-                        row = _record(result, case, prior, params.max_contradicted_excess)
+                            params = params.updated(restart_below_coverage=threshold)
+                        result = complete(with_params(case.inp, params), prior)
+                        excess_bound = resolved_params(species, params).max_contradicted_excess
+                        row = _record(result, case, prior, excess_bound)
                         records[name].append(row | {"seed": seed})
                 print(f"{species} {case.name} done", flush=True)
         for name, rows in records.items():

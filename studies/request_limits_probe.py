@@ -1,6 +1,8 @@
 """Measure what the CompleteRequest limits guard against (docs/api.md, "Limits").
 
-Usage: .venv/bin/python scripts/request_limits_probe.py [--skip-raw-100k]
+Usage: .venv/bin/python studies/request_limits_probe.py [--skip-raw-100k]
+
+Supports decision 021 (docs/decisions/021-request-limits.md).
 
 Each probe runs in a fresh subprocess so that its peak resident memory is its own:
 - the DBSCAN clean-up on N raw points of a 4 cm sphere (0.2 mm apart at 200k), without and with

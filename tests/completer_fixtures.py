@@ -15,9 +15,10 @@ import time
 from pathlib import Path
 
 import numpy as np
+from completer_support import sphere_view as analytic_sphere_view
 
 from fruitmap.completer.types import CompletionInput, CompletionParams, ViewObservation
-from fruitmap.geometry.camera import look_at, pixel_directions
+from fruitmap.geometry.camera import look_at
 
 SPECIES = "strawberry"
 SPHERE_RADIUS_M = 0.02
@@ -53,20 +54,11 @@ def train_tiny_prior(path: Path):
 
 
 def sphere_view(eye: np.ndarray, size_px: int = 64, focal_px: float = 300.0) -> ViewObservation:
-    """A crop centred on the sphere: analytic ray-sphere depth and mask."""
+    """A crop centred on the test sphere, seen from `eye`: analytic depth and mask."""
     T_world_camera = look_at(eye, SPHERE_CENTRE)
-    K = np.array([[focal_px, 0.0, size_px / 2], [0.0, focal_px, size_px / 2], [0.0, 0.0, 1.0]])
-    u, v = np.meshgrid(np.arange(size_px), np.arange(size_px))
-    rays = pixel_directions(K, u, v)
-    centre_camera = T_world_camera[:3, :3].T @ (SPHERE_CENTRE - eye)
-    # |t r - c|^2 = R^2 for depth t along the unnormalised ray r (z = 1).
-    a = np.sum(rays * rays, -1)
-    b = -2.0 * rays @ centre_camera
-    c = centre_camera @ centre_camera - SPHERE_RADIUS_M**2
-    disc = b * b - 4 * a * c
-    hit = disc > 0
-    depth = np.where(hit, (-b - np.sqrt(np.maximum(disc, 0.0))) / (2 * a), 0.0)
-    return ViewObservation(K, T_world_camera, depth.astype(np.float32), hit)
+    return analytic_sphere_view(
+        T_world_camera, SPHERE_CENTRE, SPHERE_RADIUS_M, size=size_px, f=focal_px
+    )
 
 
 BACKGROUND_BEHIND_M = 0.15

@@ -2,8 +2,9 @@
 IMPLAUSIBLE status their difference triggers.
 
 A shape the prior cannot bend to (here a 20 cm capsule given to the sweet pepper prior, as the
-YCB banana in docs/benchmarks.md) spills into space the views saw empty; a good fit does not,
-and camera poses that are off raise the points' share as much as the mesh's.
+YCB banana of docs/decisions/016-contradicted-excess.md) spills into space the views saw empty;
+a good fit does not, and camera poses that are off raise the points' share as much as the
+mesh's.
 """
 
 from __future__ import annotations
@@ -86,7 +87,7 @@ def test_a_shape_the_prior_cannot_fit_is_reported_implausible(capsule_case):
 
 def test_camera_pose_errors_raise_both_shares_and_do_not_flag_a_good_fit():
     # Strawberry 5 of a 12-case set: with 5 mm camera errors its mesh's contradicted fraction
-    # alone (0.34) would exceed 0.2, but its points' share rises as much (0.31; docs/completer.md).
+    # alone (0.34) would exceed 0.2, but its points' share rises as much (0.31; decision 016).
     case = make_case("strawberry", 5, 12)
     prior = load_prior("strawberry")
     exact = complete(_wire(case.inp), prior)

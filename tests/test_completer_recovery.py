@@ -7,7 +7,7 @@ it); views are ray cast with Open3D at a known tilted Sim(3) pose.
 (With a single training code instead, norm ~0.5, the regulariser at the paper's weight 0.0005
 costs more than all data terms together, so the fit prefers a code nearer the mean and puts the
 size into the scale: measured scale 0.86 for a true 1.05, chamfer 1.8 mm, F-score 0.98, +z error
-8-10 deg. See docs/completer.md on the default w_r = 0.0002.)
+8-10 deg. The shipped w_r is per species: docs/decisions/010-latent-weight-per-species.md.)
 """
 
 from __future__ import annotations

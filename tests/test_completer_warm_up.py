@@ -1,7 +1,7 @@
 """The worker's warm-up decodes only on the completion thread, never on the caller's.
 
 One torch parallel op on a process's main thread made completions on another thread twice as
-slow (docs/benchmarks.md, scripts/openmp_team_effect.py), so the warm-up (mean-shape mesh
+slow (docs/decisions/020-completion-threads.md), so the warm-up (mean-shape mesh
 included) must run entirely where the completions run.
 """
 

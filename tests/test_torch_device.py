@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import weakref
+
 import pytest
 import torch
+from torch.overrides import TorchFunctionMode
 
 from fruitmap.errors import InvalidArgumentError
 from fruitmap.priors.prior import load_prior
@@ -45,8 +48,7 @@ def test_a_cuda_prior_decodes_like_the_cpu_one() -> None:
     torch.testing.assert_close(actual, expected, atol=1e-5, rtol=1e-4)
 
 
-# Torch calls that create a tensor on the default device (the CPU) unless told otherwise, and
-# the calls that need a CPU tensor.
+# Torch calls that create a tensor on the default device (the CPU) unless told where.
 _FACTORIES = {
     torch.as_tensor,
     torch.tensor,
@@ -61,57 +63,121 @@ _FACTORIES = {
     torch.rand,
     torch.randn,
 }
-_TO_NUMPY = {torch.Tensor.numpy, torch.Tensor.tolist, torch.Tensor.item}
+_TO_HOST = {torch.Tensor.cpu}
+_MOVES = {torch.Tensor.to, torch.Tensor.cuda}
+_TO_PYTHON = {torch.Tensor.numpy, torch.Tensor.tolist, torch.Tensor.item}
+# Copies between devices are allowed on a GPU too.
+_COPIES = {torch.Tensor.copy_, torch.Tensor.__setitem__}
 
 
-def _completion_call_sites() -> dict[str, set[str]]:
-    """Source lines (in this repository) of every tensor factory call without `device=` and
-    every tensor -> Python conversion during one completion per shipped species."""
+class DeviceRecorder(TorchFunctionMode):
+    """Plays a second device on a CPU-only machine. A tensor made by a factory without
+    `device=`, or copied to the host by `.cpu()`, is a HOST tensor; every other tensor (the
+    decoder's weights, and what is computed from them or moved with `.to(device=...)`) is on
+    the DECODER's device. What would fail on a GPU is recorded: an operation mixing the two
+    (except with a 0-d host scalar) and a decoder tensor read into numpy or Python."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self._host: dict[int, weakref.ref] = {}  # id -> the tensor (ids are reused)
+        self.factories = 0
+        self.mixed: list[str] = []
+        self.unmoved_reads: list[str] = []
+
+    def on_host(self, tensor: torch.Tensor) -> bool:
+        ref = self._host.get(id(tensor))
+        return ref is not None and ref() is tensor
+
+    def mark_host(self, tensor: torch.Tensor) -> None:
+        self._host[id(tensor)] = weakref.ref(tensor)
+
+    def __torch_function__(self, func, types, args=(), kwargs=None):
+        kwargs = kwargs or {}
+        result = func(*args, **kwargs)
+        tensors = [t for t in _tensors(args, kwargs) if isinstance(t, torch.Tensor)]
+        if func in _FACTORIES:
+            self.factories += 1
+            if "device" not in kwargs and isinstance(result, torch.Tensor):
+                self.mark_host(result)
+        elif func in _TO_HOST:
+            self.mark_host(result)
+        elif func in _MOVES:
+            moved = (
+                "device" in kwargs
+                or func is torch.Tensor.cuda
+                or any(isinstance(a, (str, torch.device)) for a in args[1:])
+            )
+            if moved:  # on the decoder's device now (on a CPU `.to` may return the same tensor)
+                self._host.pop(id(result), None)
+            elif tensors and self.on_host(tensors[0]):
+                self.mark_host(result)  # a dtype change keeps the tensor where it was
+        elif func in _TO_PYTHON:
+            if tensors and not self.on_host(tensors[0]):
+                self.unmoved_reads.append(_caller())
+        elif func not in _COPIES:
+            host = [self.on_host(t) for t in tensors if t.dim() > 0 or not self.on_host(t)]
+            if any(host) and not all(host):
+                self.mixed.append(f"{getattr(func, '__name__', func)} at {_caller()}")
+            if tensors and all(self.on_host(t) for t in tensors):
+                for output in _tensors((result,), {}):
+                    if isinstance(output, torch.Tensor):
+                        self.mark_host(output)
+        return result
+
+
+def _tensors(args, kwargs):
+    for value in (*args, *kwargs.values()):
+        if isinstance(value, (list, tuple)):
+            yield from _tensors(value, {})
+        else:
+            yield value
+
+
+def _caller() -> str:
+    """file:line of the repository code that made the call."""
     import traceback
     from pathlib import Path
 
-    from torch.overrides import TorchFunctionMode
-
-    from fruitmap.completer.pipeline import complete
-    from fruitmap.completer.request_codec import input_from_request, request_from_input
-    from fruitmap.evaluation.partial_fruit_cases import partial_fruit_cases
-
     root = str(Path(__file__).resolve().parents[1])
-    sites: dict[str, set[str]] = {"factory": set(), "to_python": set()}
+    ours = [f for f in traceback.extract_stack()[:-2] if f.filename.startswith(root)]
+    ours = [f for f in ours if "/tests/" not in f.filename and "/.venv/" not in f.filename]
+    return f"{ours[-1].filename}:{ours[-1].lineno}" if ours else "?"
 
-    def caller() -> str:
-        ours = [f for f in traceback.extract_stack()[:-2] if f.filename.startswith(root)]
-        ours = [f for f in ours if "/tests/" not in f.filename]
-        return ours[-1].line if ours else ""
 
-    class Recorder(TorchFunctionMode):
-        def __torch_function__(self, func, types, args=(), kwargs=None):
-            kwargs = kwargs or {}
-            if func in _FACTORIES and "device" not in kwargs:
-                sites["factory"].add(caller())
-            elif func in _TO_NUMPY:
-                sites["to_python"].add(caller())
-            return func(*args, **kwargs)
+def _record_completions() -> DeviceRecorder:
+    """One completion per shipped species, recorded."""
+    from fruitmap.completer.pipeline import complete
+    from fruitmap.evaluation.harness import wire_cases
 
+    recorder = DeviceRecorder()
     for species in ("sweet_pepper", "strawberry"):
         prior = load_prior(species)
-        case = partial_fruit_cases(species, 1)[0]
-        with Recorder():
-            complete(input_from_request(request_from_input(case.inp)), prior)
-    return sites
+        inp = wire_cases(species, 1)[0].inp
+        with recorder:
+            complete(inp, prior)
+    return recorder
 
 
 def test_a_completion_keeps_its_tensors_on_the_decoders_device() -> None:
-    """The CPU-side proxy for a GPU run: every tensor a completion creates names the decoder's
-    device or is moved there on the same line, and every tensor read into numpy or Python is
-    copied to the CPU first. A `torch.zeros(n)` added without `device=` fails this test here,
-    where it would fail only on a GPU otherwise."""
-    sites = _completion_call_sites()
-    assert sites["factory"], "the recorder saw no tensor factory call: the check is broken"
-    for line in sites["factory"]:
-        assert ".to(device=" in line, f"tensor created on the default device: {line}"
-    for line in sites["to_python"]:
-        assert ".cpu()" in line, f"tensor read without .cpu(): {line}"
+    """The CPU-side proxy for a GPU run: every tensor a completion creates is put on the
+    decoder's device before it meets the decoder's tensors, and every tensor read into numpy
+    or Python is copied to the host first. A `torch.zeros(n)` added without `device=` fails this
+    test here, where it would fail only on a GPU otherwise."""
+    recorder = _record_completions()
+    assert recorder.factories, "the recorder saw no tensor factory call: the check is broken"
+    assert not recorder.mixed, f"host and decoder tensors mixed: {sorted(set(recorder.mixed))}"
+    assert not recorder.unmoved_reads, f"read without .cpu(): {sorted(set(recorder.unmoved_reads))}"
+
+
+def test_the_recorder_catches_a_tensor_left_on_the_host() -> None:
+    weight = torch.ones(3)  # made outside the recorder: the decoder's
+    with DeviceRecorder() as recorder:
+        moved = torch.zeros(3).to(device=weight.device)
+        _ = moved + weight
+        assert not recorder.mixed
+        _ = torch.zeros(3) + weight
+        (weight * 2).numpy()
+    assert len(recorder.mixed) == 1 and len(recorder.unmoved_reads) == 1
 
 
 @pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA GPU")
@@ -119,11 +185,9 @@ def test_a_cuda_completion_matches_the_cpu_one() -> None:
     import numpy as np
 
     from fruitmap.completer.pipeline import complete
-    from fruitmap.completer.request_codec import input_from_request, request_from_input
-    from fruitmap.evaluation.partial_fruit_cases import partial_fruit_cases
+    from fruitmap.evaluation.harness import wire_cases
 
-    case = partial_fruit_cases("sweet_pepper", 1)[0]
-    inp = input_from_request(request_from_input(case.inp))
+    inp = wire_cases("sweet_pepper", 1)[0].inp
     on_cpu = complete(inp, load_prior("sweet_pepper"))
     on_gpu = complete(inp, load_prior("sweet_pepper", device="cuda"), device="cuda")
     # float32 sums in another order: the same fit to well under a millimetre and a degree.

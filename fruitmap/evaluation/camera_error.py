@@ -3,7 +3,7 @@
 Each view's camera is moved by `error_m` in a seeded random direction, and the points are
 fused again from the views' depth and masks with the moved poses, as a mapper using those
 poses would (3 mm voxel means). Used to test the completer's checks against pose errors
-(`scripts/completer_camera_error_study.py`).
+(`studies/completer_camera_error_study.py`, decision 016).
 """
 
 from __future__ import annotations
@@ -13,9 +13,7 @@ import dataclasses
 import numpy as np
 
 from fruitmap.completer.types import CompletionInput, ViewObservation
-from fruitmap.geometry.camera import back_project
-from fruitmap.geometry.voxel_average import voxel_downsample
-from fruitmap.map_resolution import FRUIT_VOXEL_M
+from fruitmap.geometry.voxel_average import fused_points
 
 
 def with_camera_error(inp: CompletionInput, error_m: float, seed: int) -> CompletionInput:
@@ -28,6 +26,4 @@ def with_camera_error(inp: CompletionInput, error_m: float, seed: int) -> Comple
         step = rng.normal(size=3)
         T_world_camera[:3, 3] += error_m * step / np.linalg.norm(step)
         views.append(ViewObservation(view.K, T_world_camera, view.depth_m, view.mask))
-    seen = [back_project(v.K, v.T_world_camera, v.depth_m, v.mask) for v in views]
-    points = voxel_downsample(np.vstack(seen), FRUIT_VOXEL_M)
-    return dataclasses.replace(inp, views=views, points_world=points)
+    return dataclasses.replace(inp, views=views, points_world=fused_points(views))

@@ -17,7 +17,7 @@ import numpy as np
 from fruitmap.completer.types import ViewObservation
 from fruitmap.errors import NotFoundError
 from fruitmap.geometry.camera import back_project
-from fruitmap.geometry.voxel_average import voxel_downsample
+from fruitmap.geometry.voxel_average import submap_points
 from fruitmap.map_resolution import FRUIT_VOXEL_M
 from fruitmap.sequence import Sequence
 from fruitmap.view_crops import DEFAULT_MAX_VIEWS, views_from_sequence
@@ -55,9 +55,7 @@ def gather_points(
                 points.setdefault(fruit_id, []).append(observed)
                 frames.setdefault(fruit_id, []).append(frame.index)
     return {
-        fruit_id: FruitObservations(
-            fruit_id, voxel_downsample(np.concatenate(chunks), voxel_m), frames[fruit_id]
-        )
+        fruit_id: FruitObservations(fruit_id, submap_points(chunks, voxel_m), frames[fruit_id])
         for fruit_id, chunks in points.items()
     }
 

@@ -30,9 +30,8 @@ import numpy as np
 import trimesh
 
 from fruitmap.completer.types import CompletionInput
-from fruitmap.geometry.camera import back_project, look_at, pixel_directions
-from fruitmap.geometry.voxel_average import voxel_downsample
-from fruitmap.map_resolution import FRUIT_VOXEL_M
+from fruitmap.geometry.camera import look_at, pixel_directions
+from fruitmap.geometry.voxel_average import fused_points
 from fruitmap.species import SCENE_SEEDS
 from fruitmap.synth.sensor import D435, apply_depth_noise
 
@@ -240,15 +239,13 @@ def make_case(
             continue  # hidden behind a leaf in this view: a mapper would not list it
         noisy = apply_depth_noise(depth, rng, cos_incidence, SENSOR)
         views.append(crop_view(K, T_world_camera, noisy, mask))
-    observed = [back_project(v.K, v.T_world_camera, v.depth_m, v.mask) for v in views]
-    points = voxel_downsample(np.vstack(observed), FRUIT_VOXEL_M)
     return PartialFruitCase(
         name=f"{species}-{first + index:02d}",
         species=species,
         seed=seed,
         T_world_object=T_world_object,
         mesh_world=fruit,
-        inp=CompletionInput(species=species, points_world=points, views=views),
+        inp=CompletionInput(species=species, points_world=fused_points(views), views=views),
         visibility=visibility,
         shape_source=shape_source,
     )

@@ -2,7 +2,12 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+
 import numpy as np
+
+from fruitmap.geometry.camera import back_project
+from fruitmap.map_resolution import FRUIT_VOXEL_M
 
 # Beyond this many voxel cells in the points' key box a single int64 key could overflow.
 _MAX_LINEAR_KEYS = 2**62
@@ -35,3 +40,18 @@ def voxel_downsample(points: np.ndarray, voxel_m: float) -> np.ndarray:
         axis=1,
     )
     return sums / counts[:, None]
+
+
+def submap_points(observed: Iterable[np.ndarray], voxel_m: float = FRUIT_VOXEL_M) -> np.ndarray:
+    """Points back-projected from several frames (one (N, 3) array each), as a fruit submap of
+    `voxel_m` keeps them: one mean per occupied voxel (default: the 3 mm fruit voxel)."""
+    return voxel_downsample(np.concatenate(list(observed)), voxel_m)
+
+
+def fused_points(views: Iterable, voxel_m: float = FRUIT_VOXEL_M) -> np.ndarray:
+    """The masked depth of `views` (each with K, T_world_camera, depth_m and mask, e.g. a
+    ViewObservation) back-projected into the world and averaged per voxel: the fruit's points
+    as a mapper using those views and poses would hand them to the completer."""
+    return submap_points(
+        back_project(view.K, view.T_world_camera, view.depth_m, view.mask) for view in views
+    )

@@ -1,12 +1,12 @@
 """Plausibility of a fitted pose: a result outside these bounds is reported, never hidden.
 
 The reference implementation rejects a scale outside [0.5, 1.25] and a pitch or roll beyond 60
-degrees (design brief Sec. 3). Our priors are metric and their latent codes carry size too, so the
-Sim(3) scale is "size relative to the prior's mean shape", and the fitted regulariser pushes the
-size into it: the plausible range is the species' height range (fruitmap.species) divided by the
-mean shape's height, widened by 15 % on each side (sweet pepper: about 0.57-1.53; strawberry
-about 0.51-1.73; the reference's fixed [0.5, 1.25] rejected a third of our large but correct
-peppers). Tilt: the fruit's +z (towards the peduncle) at most 60 degrees from world up.
+degrees (design brief Sec. 3). Our priors are metric and their latent codes carry size too, so
+the Sim(3) scale is "size relative to the prior's mean shape", and the fitted regulariser pushes
+the size into it: the plausible range is the species' height range (fruitmap.species) divided by
+the mean shape's height, widened by 15 % on each side (sweet pepper: about 0.57-1.53;
+strawberry about 0.51-1.73). Tilt: the fruit's +z (towards the peduncle) at most 60 degrees
+from world up (decision 017).
 """
 
 from __future__ import annotations

@@ -35,7 +35,7 @@ class CompleterServicer(completer_pb2_grpc.CompleterServiceServicer):
         self._lock = threading.Lock()
         # Every completion (and the whole warm-up) runs on these threads, never on gRPC's
         # handler threads or the main thread: after one torch parallel op on the main thread,
-        # completions on another thread took twice as long (scripts/openmp_team_effect.py;
+        # completions on another thread took twice as long (decision 020;
         # presumably a second OpenMP thread team). The warm-up warms the threads that serve.
         self._completion_threads = ThreadPoolExecutor(
             max_workers=max_concurrent, thread_name_prefix="completion"

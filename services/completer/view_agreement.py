@@ -1,5 +1,5 @@
 """How much of a completed mesh the views rule out, against how much of the fruit's own points
-they rule out.
+they rule out (decision 016).
 
 Both use the point clean-up's test (view_consistency.contradicted_points): a view contradicts
 a 3D point when it measured depth more than 1 cm behind it (its rays passed through it), or saw
@@ -7,15 +7,13 @@ it but not as fruit; occluded points and points outside the view's crop get no v
 
 - points contradicted fraction: the share of the submap's points (at submap density, before the
   clean-up) that the views contradict. The points are where the views saw the fruit, so this is
-  how far the views disagree with each other: leaf pixels in dilated masks with exact camera
-  poses (at most 0.16 on the three benchmark sets), much more when poses are off (medians
-  0.15-0.30 with every camera 5 mm off, scripts/completer_camera_error_study.py).
+  how far the views disagree with each other: leaf pixels in dilated masks, and far more when
+  the camera poses are off.
 - contradicted fraction: the same share of the completed mesh's vertices.
 
 A mesh the prior could not bend to the fruit (a shape outside its species) spills into space
 the views saw empty, so its contradicted fraction exceeds the points' one; pose errors raise
-both alike. The excess, not the mesh's fraction alone, is what the pipeline checks
-(docs/completer.md, "A mesh the views rule out").
+both alike. The excess, not the mesh's fraction alone, is what the pipeline checks.
 """
 
 from __future__ import annotations

@@ -31,7 +31,7 @@ def warm_up(prior_store, run=None, device: str = "cpu") -> None:
         start = time.perf_counter()
         # All of it, the mean-shape mesh included, on the thread that `run` uses: one torch
         # parallel op on the main thread made later completions on another thread twice as
-        # slow (docs/benchmarks.md, scripts/openmp_team_effect.py).
+        # slow (docs/decisions/020-completion-threads.md).
         run(_warm_up_prior, prior, device=device)
         _log.info("warm-up %s: %.2f s", prior.species, time.perf_counter() - start)
 
