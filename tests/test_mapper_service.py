@@ -45,7 +45,8 @@ def frames():
 @pytest.fixture
 def server(tmp_path):
     settings = MapperSettings(host="127.0.0.1", port=0, grace_s=1.0, data_dir=str(tmp_path))
-    server, _ = build_mapper_server(settings)
+    server, servicer = build_mapper_server(settings)
+    server.registry = servicer.registry  # for the tests that look inside
     yield server
     server.stop(0)
 
@@ -279,3 +280,47 @@ def test_a_cancelled_stream_leaves_the_session_intact(client, frames):
     acks = _stream(client, "robot-1", rest)
     assert all(a.status == mapper_pb2.FRAME_STATUS_INTEGRATED for a in acks)
     assert client.get_session("robot-1").frames_integrated == len(frames)
+
+
+def test_close_with_a_short_deadline_answers_in_time_and_the_session_finishes_later(client, frames):
+    _session(client)
+    _stream(client, "robot-1", frames)
+    # Completions take seconds here; the deadline is shorter: the call answers CLOSING.
+    session = client._call(
+        client._stub.CloseSession,
+        mapper_pb2.CloseSessionRequest(session_id="robot-1", wait_for_completion=True),
+        timeout_s=1.0,
+    ).session
+    assert session.state in (mapper_pb2.SESSION_STATE_CLOSING, mapper_pb2.SESSION_STATE_CLOSED)
+    watched = list(client.watch_fruits("robot-1", include_existing=True, timeout_s=120))
+    assert client.get_session("robot-1").state == mapper_pb2.SESSION_STATE_CLOSED
+    assert sorted(f.fruit_id for f in watched) == [1, 2]
+
+
+def test_a_watch_ends_at_its_deadline(client):
+    _session(client)
+    # A watch of a session that never closes ends at its deadline, not later.
+    watch = client._stub.WatchFruits(
+        mapper_pb2.WatchFruitsRequest(session_id="robot-1"), timeout=0.5
+    )
+    try:
+        assert list(watch) == []
+    except grpc.RpcError as error:
+        assert error.code() == grpc.StatusCode.DEADLINE_EXCEEDED
+
+
+def test_a_cancelled_watch_is_dropped_by_the_server(server, client, frames):
+    import time as clock
+
+    _session(client)
+    hub = server.registry.get("robot-1").watchers
+    call = client._stub.WatchFruits(mapper_pb2.WatchFruitsRequest(session_id="robot-1"))
+    deadline = clock.monotonic() + 10
+    while not hub._watchers and clock.monotonic() < deadline:
+        clock.sleep(0.05)
+    assert len(hub._watchers) == 1
+    call.cancel()
+    # The handler sees the cancellation within one poll (0.5 s) and drops its watcher.
+    while hub._watchers and clock.monotonic() < deadline:
+        clock.sleep(0.05)
+    assert not hub._watchers

@@ -108,3 +108,35 @@ def test_run_with_remote_completers_writes_what_the_embedded_run_writes(row, tmp
         # The same input either way (the embedded completer takes it through the wire format).
         np.testing.assert_allclose(a["T_world_object"], b["T_world_object"], atol=1e-5)
         assert chamfer_distance_mm(mesh_a.sample(3000, seed=0), mesh_b.sample(3000, seed=0)) < 0.1
+
+
+def test_run_through_a_mapper_server_writes_what_the_embedded_run_writes(row, tmp_path):
+    from fruitmap.config import MapperSettings
+    from fruitmap.evaluation.metrics import chamfer_distance_mm
+    from fruitmap.mapper.server import build_mapper_server
+
+    server, _ = build_mapper_server(MapperSettings(host="127.0.0.1", port=0, grace_s=0.5))
+    try:
+        argv = ["run", "--dataset", str(row), "--out", str(tmp_path / "served")]
+        assert main([*argv, "--mapper", f"127.0.0.1:{server.port}"]) == 0
+    finally:
+        server.stop(0)
+    local_argv = ["run", "--dataset", str(row), "--out", str(tmp_path / "local")]
+    assert main([*local_argv, "--threads", "1"]) == 0
+    served = json.loads((tmp_path / "served" / "fruits.json").read_text())
+    local = json.loads((tmp_path / "local" / "fruits.json").read_text())
+    assert [(f["id"], f["status"], f["observations"]) for f in served] == [
+        (f["id"], f["status"], f["observations"]) for f in local
+    ]
+    for name in ("tracking.json", "background.ply"):
+        assert (tmp_path / "served" / name).is_file()
+    for a, b in zip(served, local, strict=True):
+        mesh_a = trimesh.load(tmp_path / "served" / a["mesh"], force="mesh")
+        mesh_b = trimesh.load(tmp_path / "local" / b["mesh"], force="mesh")
+        assert chamfer_distance_mm(mesh_a.sample(3000, seed=0), mesh_b.sample(3000, seed=0)) < 0.1
+
+
+def test_run_through_a_mapper_refuses_options_the_mapper_decides(row, tmp_path, capsys):
+    argv = ["run", "--dataset", str(row), "--out", str(tmp_path / "o"), "--mapper", "x:1"]
+    assert main([*argv, "--completer", "y:2"]) == 1
+    assert "[BAD_ARG]" in capsys.readouterr().err

@@ -14,6 +14,7 @@ BENCH_MODULES = [
     "fruitmap.cli.bench_decoder",
     "fruitmap.cli.bench_mapper",
     "fruitmap.cli.bench_rows",
+    "fruitmap.cli.bench_service",
 ]
 
 
