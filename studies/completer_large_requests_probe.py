@@ -3,12 +3,12 @@
 Usage: .venv/bin/python studies/completer_large_requests_probe.py [--calls 20] [--points 5000000]
 
 Supports decision 021 (docs/decisions/021-request-limits.md). Starts `fruitmap serve completer
---max-concurrent 1` (8 gRPC handler threads by default) on a free port, sends `--calls` requests
-at once, each carrying `--points` float32 points (5M: 57 MiB, under the 64 MiB limit) and the
-two views of the test sphere, and prints how the calls ended and the worker's peak resident
-memory (sampled every 20 ms). What it shows: whether requests beyond the concurrency limit are
-turned away (RESOURCE_EXHAUSTED, WORKER_BUSY) without the worker holding all their messages at
-once.
+--max-concurrent 1` (8 gRPC handler threads by default; fruitmap.rpc.local_server), sends
+`--calls` requests at once, each carrying `--points` float32 points (5M: 57 MiB, under the 64 MiB
+limit) and the two views of the test sphere, and prints how the calls ended and the worker's
+peak resident memory (sampled every 20 ms). What it shows: whether requests beyond the
+concurrency limit are turned away (RESOURCE_EXHAUSTED, WORKER_BUSY) without the worker holding
+all their messages at once.
 """
 
 from __future__ import annotations
@@ -37,8 +37,8 @@ def main() -> None:
     from completer_fixtures import sphere_input
 
     from fruitmap.completer.request_codec import request_from_input
-    from fruitmap.local_server import start_server
     from fruitmap.rpc import arrays
+    from fruitmap.rpc.local_server import LocalServer
     from fruitmap.v1 import completer_pb2_grpc
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -47,8 +47,8 @@ def main() -> None:
     args = parser.parse_args()
 
     # SERVING comes after the warm-up completions, so the worker is idle from here on.
-    with start_server("completer", ["--max-concurrent", "1"], log_level="WARNING") as worker:
-        pid = worker.process.pid
+    with LocalServer("completer", ["--max-concurrent", "1"]) as worker:
+        pid = worker._process.pid  # LocalServer keeps its process to itself; RSS needs the pid
         idle_mib = _rss_mib(pid)
         request = request_from_input(sphere_input(), request_id="large")
         rng = np.random.default_rng(0)

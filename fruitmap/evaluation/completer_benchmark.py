@@ -2,7 +2,7 @@
 
 For each species, the cases of fruitmap.evaluation.harness (partial fruits in wire format) are
 completed with each variant of `harness.VARIANTS`. The full method also runs through a real
-`fruitmap serve completer` in its own process on 127.0.0.1 (fruitmap.local_server), right after
+`fruitmap serve completer` in its own process on 127.0.0.1 (fruitmap.rpc.local_server), right after
 its in-process run on the same case and `repeats` times in turn, so that the round trip is
 compared pairwise under the same machine load. `CompleterBenchmark(config).run()` returns a
 `BenchmarkReport`: every case's completion, the summary per species and variant, the gRPC
@@ -324,14 +324,14 @@ class _Remote:
         if self._config is None:
             return self
         from fruitmap.clients.completer_client import CompleterClient
-        from fruitmap.local_server import start_server
+        from fruitmap.rpc.local_server import LocalServer
 
         config = self._config
         args = ["--torch-threads", str(config.threads), "--device", config.device]
         args += ["--max-concurrent", "1", "--grace-s", "0"]
         for path in config.prior_files:
             args += ["--prior", path]
-        self._server = start_server("completer", args, log_level="WARNING")
+        self._server = LocalServer("completer", args, startup_timeout_s=300.0).start()
         self._client = CompleterClient(self._server.address, timeout_s=600.0)
         self.complete = self._client.complete
         return self
@@ -340,7 +340,7 @@ class _Remote:
         if self._client is not None:
             self._client.close()
         if self._server is not None:
-            self._server.stop()
+            self._server.stop(timeout_s=60.0)
 
 
 def _chamfer(run: CaseRun) -> float:
