@@ -33,6 +33,9 @@ NEAR_M = 0.05
 BACK_SURFACE_VOXELS = 3.0
 # The splat radius in point spacings (see _render).
 HOLE_RADIUS_SPACINGS = 0.6
+# The second stage joins a detection to a submap only if the two together are at most this
+# much larger than the larger of them (decision 002).
+MAX_EXTENT_GROWTH = 1.1
 # Nothing outside a rendered box: no reflected points at its edges.
 BORDER = cv2.BORDER_CONSTANT
 
@@ -333,8 +336,8 @@ class ProjectiveIouTracker:
         overlap, yet the new part lies right beside the old surface (3-4 cm on a synthetic
         row, against >= 10 cm for the neighbours). A detection joins the submap whose surface
         its points are nearest to (median) when that is within `proximity_fraction` of the
-        species' largest height and both together still fit in 1.2 x that height (two fruits
-        side by side do not).
+        species' largest height and both together still fit in one fruit (1.2 x that height,
+        and at most MAX_EXTENT_GROWTH x the larger of the two: two fruits side by side do not).
         """
         if not detections or not targets or not self.max_fruit_height_m:
             return []
@@ -358,8 +361,12 @@ class ProjectiveIouTracker:
                 distance = float(np.median(cKDTree(surface).query(points)[0]))
                 if distance > self.proximity_fraction * height:
                     continue
-                both = np.vstack([surface, points])
-                if np.ptp(both, axis=0).max() > 1.2 * height:
+                # Together they must still be one fruit: not above the species' size, and hardly
+                # larger than the bigger of the two (a new part of the same fruit lies within
+                # its extent; a neighbour adds its own: 1.00-1.06 against 1.07-1.59 measured).
+                extent = np.ptp(np.vstack([surface, points]), axis=0).max()
+                largest = max(np.ptp(surface, axis=0).max(), np.ptp(points, axis=0).max())
+                if extent > 1.2 * height or extent > MAX_EXTENT_GROWTH * largest:
                     continue
                 pairs.append(Match(detection.label, target.submap_id, 0.0, distance))
         pairs.sort(key=lambda m: (m.depth_error_m, m.label, m.submap_id))
