@@ -6,6 +6,11 @@ so a client can act on it without parsing the message.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+from typing import TypeVar
+
+_T = TypeVar("_T")
+
 
 class FruitmapError(Exception):
     """Base class of every error fruitmap raises on purpose."""
@@ -69,3 +74,12 @@ class FittingError(FruitmapError):
     """The optimisation could not produce a result (e.g. no usable point survived cleaning)."""
 
     default_reason = "FITTING_FAILED"
+
+
+def look_up(table: Mapping[str, _T], name: str, message: str, *, reason: str) -> _T:
+    """`table[name]`, or NotFoundError `reason` with `message` followed by the known names."""
+    try:
+        return table[name]
+    except KeyError:
+        known = ", ".join(sorted(table))
+        raise NotFoundError(f"{message}: {known}", reason=reason) from None

@@ -10,7 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from fruitmap.completer.parameters import CompletionParams
-from fruitmap.errors import NotFoundError
+from fruitmap.errors import look_up
 
 
 @dataclass(frozen=True)
@@ -34,38 +34,30 @@ class SpeciesInfo:
         return self.completer_defaults.mesh_resolution_m
 
 
+# The completion parameters each species sets differently from the defaults (the decision
+# records in docs/decisions/ say why; everything else takes fruitmap.completer.parameters').
+SWEET_PEPPER_COMPLETION = CompletionParams(
+    mesh_resolution_m=0.002, surface_huber_m=0.005,  # decision 013
+    latent_weight=3e-5,  # decision 010
+    relative_decrease_tolerance=1e-2, hypothesis_iterations=2,  # decision 011
+)  # fmt: skip
+STRAWBERRY_COMPLETION = CompletionParams(
+    mesh_resolution_m=0.001, surface_huber_m=0.003,  # decision 013
+    latent_weight=2e-4,  # decision 010
+    view_consistency=True,  # decision 014
+    restart_below_coverage=0.4,  # decision 012
+)  # fmt: skip
+
 SPECIES: dict[str, SpeciesInfo] = {
     "sweet_pepper": SpeciesInfo(
-        name="sweet_pepper",
-        radius_bound_m=0.08,
-        clamp_distance_m=0.1,
-        height_range_m=(0.060, 0.120),
-        completer_defaults=CompletionParams(
-            mesh_resolution_m=0.002,
-            surface_huber_m=0.005,
-            view_consistency=False,
-            latent_weight=3e-5,
-            relative_decrease_tolerance=1e-2,
-            hypothesis_iterations=2,
-            restart_below_coverage=0.0,
-        ),
+        name="sweet_pepper", radius_bound_m=0.08, clamp_distance_m=0.1,
+        height_range_m=(0.060, 0.120), completer_defaults=SWEET_PEPPER_COMPLETION,
     ),
     "strawberry": SpeciesInfo(
-        name="strawberry",
-        radius_bound_m=0.04,
-        clamp_distance_m=0.05,
-        height_range_m=(0.020, 0.050),
-        completer_defaults=CompletionParams(
-            mesh_resolution_m=0.001,
-            surface_huber_m=0.003,
-            view_consistency=True,
-            latent_weight=2e-4,
-            relative_decrease_tolerance=3e-3,
-            hypothesis_iterations=3,
-            restart_below_coverage=0.4,
-        ),
+        name="strawberry", radius_bound_m=0.04, clamp_distance_m=0.05,
+        height_range_m=(0.020, 0.050), completer_defaults=STRAWBERRY_COMPLETION,
     ),
-}
+}  # fmt: skip
 
 # Disjoint seed ranges, so that no shape used to train a prior is ever used to evaluate it.
 TRAINING_SEEDS = range(0, 1_000_000)
@@ -75,10 +67,6 @@ SCENE_SEEDS = range(2_000_000, 3_000_000)
 
 def species_info(name: str) -> SpeciesInfo:
     """The constants of species `name`; NotFoundError names the known species."""
-    try:
-        return SPECIES[name]
-    except KeyError:
-        known = ", ".join(sorted(SPECIES))
-        raise NotFoundError(
-            f"unknown species {name!r}; known species: {known}", reason="UNKNOWN_SPECIES"
-        ) from None
+    return look_up(
+        SPECIES, name, f"unknown species {name!r}; known species", reason="UNKNOWN_SPECIES"
+    )

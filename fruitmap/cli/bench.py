@@ -6,6 +6,7 @@ Each module in BENCH_MODULES exposes `register(subparsers)` adding its parser un
 
 from __future__ import annotations
 
+import argparse
 import importlib
 
 BENCH_MODULES = [
@@ -23,3 +24,11 @@ def register(subparsers) -> None:
     which = bench.add_subparsers(dest="bench", metavar="BENCH", required=True)
     for name in BENCH_MODULES:
         importlib.import_module(name).register(which)
+
+
+def add_bench_parser(subparsers, name: str, summary: str, doc: str) -> argparse.ArgumentParser:
+    """The parser of `fruitmap bench NAME`: `summary` in the list, the module docstring `doc`
+    as its --help."""
+    return subparsers.add_parser(
+        name, help=summary, description=doc, formatter_class=argparse.RawDescriptionHelpFormatter
+    )

@@ -20,16 +20,14 @@ from __future__ import annotations
 
 import argparse
 
+from fruitmap.cli.bench import add_bench_parser
 from fruitmap.evaluation.harness import VARIANTS
+
+SUMMARY = "completer speed and accuracy on fixed synthetic partial fruits"
 
 
 def register(subparsers) -> None:
-    parser = subparsers.add_parser(
-        "completer",
-        help="completer speed and accuracy on fixed synthetic partial fruits",
-        description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
+    parser = add_bench_parser(subparsers, "completer", SUMMARY, __doc__)
     parser.add_argument(
         "--species",
         action="append",

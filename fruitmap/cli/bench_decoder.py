@@ -11,7 +11,6 @@ Writes OUT/decoder.json and OUT/decoder.md.
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import platform
@@ -21,18 +20,17 @@ import time
 from datetime import UTC, datetime
 from pathlib import Path
 
+from fruitmap.cli.bench import add_bench_parser
 from fruitmap.errors import InvalidArgumentError
 
 DEFAULT_ARCHS = ["4x64", "4x96", "3x128", "4x128", "4x128s2", "5x128", "3x256", "8x512s4"]
 
 
+SUMMARY = "decoder forward + Jacobians, microseconds per point, per architecture"
+
+
 def register(subparsers) -> None:
-    parser = subparsers.add_parser(
-        "decoder",
-        help="decoder forward + Jacobians, microseconds per point, per architecture",
-        description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
+    parser = add_bench_parser(subparsers, "decoder", SUMMARY, __doc__)
     parser.add_argument("--arch", action="append", help=f"repeatable; default {DEFAULT_ARCHS}")
     parser.add_argument("--prior", action="append", default=[], help="trained prior file/name")
     parser.add_argument("--points", type=int, default=20_000)

@@ -20,14 +20,13 @@ import time
 from datetime import UTC, datetime
 from pathlib import Path
 
+from fruitmap.cli.bench import add_bench_parser
+
+SUMMARY = "frames per second of synthetic sequence generation (640x480)"
+
 
 def register(subparsers) -> None:
-    parser = subparsers.add_parser(
-        "synth",
-        help="frames per second of synthetic sequence generation (640x480)",
-        description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
+    parser = add_bench_parser(subparsers, "synth", SUMMARY, __doc__)
     parser.add_argument(
         "--species", action="append", help="repeatable; default sweet_pepper and strawberry"
     )

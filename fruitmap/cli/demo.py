@@ -37,9 +37,10 @@ def run_demo(args) -> int:
     import torch
 
     from fruitmap.cli.run import summary_line
+    from fruitmap.cli.synth import synth_config
     from fruitmap.evaluation.row_evaluation import evaluate_row
     from fruitmap.mapper.completers import InProcessCompleter
-    from fruitmap.synth.pipeline import SynthConfig, generate_sequence
+    from fruitmap.synth.pipeline import generate_sequence
     from fruitmap.torch_device import checked_device
 
     checked_device(args.device)
@@ -52,17 +53,7 @@ def run_demo(args) -> int:
         f"1/2 synth: {args.frames} frames of a {args.species} row with {args.fruits} fruits"
         + shapes_note
     )
-    generate_sequence(
-        SynthConfig(
-            out=sequence_dir,
-            species=args.species,
-            n_fruits=args.fruits,
-            n_frames=args.frames,
-            seed=args.seed,
-            overwrite=True,
-            fruit_meshes=Path(args.fruit_meshes) if args.fruit_meshes else None,
-        )
-    )
+    generate_sequence(synth_config(args, out=sequence_dir, overwrite=True))
     print(
         "2/2 run and eval: map the row and complete every fruit (embedded mapper and "
         "completer), with the projective tracker and with the perfect tracker, and score both"

@@ -51,18 +51,26 @@ def register(subparsers) -> None:
     montage.set_defaults(func=_run_montage)
 
 
-def _run_synth(args: argparse.Namespace) -> int:
-    from fruitmap.synth.pipeline import SynthConfig, generate_sequence
+def synth_config(args: argparse.Namespace, **settings):
+    """The SynthConfig of a command's --species, --fruits, --frames, --seed and --fruit-meshes,
+    with the other `settings` (out, overwrite, ...)."""
+    from fruitmap.synth.pipeline import SynthConfig
 
-    config = SynthConfig(
-        out=args.out,
+    return SynthConfig(
         species=args.species,
         n_fruits=args.fruits,
         n_frames=args.frames,
         seed=args.seed,
-        fruit_meshes=args.fruit_meshes,
-        pose_noise_m_per_m=args.pose_noise,
-        overwrite=args.overwrite,
+        fruit_meshes=Path(args.fruit_meshes) if args.fruit_meshes else None,
+        **settings,
+    )
+
+
+def _run_synth(args: argparse.Namespace) -> int:
+    from fruitmap.synth.pipeline import generate_sequence
+
+    config = synth_config(
+        args, out=args.out, pose_noise_m_per_m=args.pose_noise, overwrite=args.overwrite
     )
     result = generate_sequence(config)
     t = result.timings_s

@@ -16,8 +16,6 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 
-import trimesh
-
 from fruitmap.completer.parameters import PRESETS, CompletionParams
 from fruitmap.completer.types import CompletionInput, CompletionResult
 from fruitmap.evaluation.partial_fruit_cases import PartialFruitCase, partial_fruit_cases
@@ -42,14 +40,10 @@ def as_sent(inp: CompletionInput) -> CompletionInput:
     return input_from_request(request_from_input(inp))
 
 
-def wire_cases(
-    species: str,
-    count: int = 20,
-    first: int = 0,
-    shapes: list[tuple[trimesh.Trimesh, str]] | None = None,
-) -> list[PartialFruitCase]:
-    """The benchmark's cases (`partial_fruit_cases`), each input as a client sends it."""
-    cases = partial_fruit_cases(species, count, first, shapes)
+def wire_cases(*args, **kwargs) -> list[PartialFruitCase]:
+    """`partial_fruit_cases(*args, **kwargs)` (species, count, first case, given shapes), each
+    input as a client sends it."""
+    cases = partial_fruit_cases(*args, **kwargs)
     for case in cases:
         case.inp = as_sent(case.inp)
     return cases

@@ -15,6 +15,7 @@ oriented by construction:
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
@@ -54,6 +55,45 @@ def smooth_sphere_noise(
     phases = rng.uniform(0.0, 2.0 * np.pi, size=n_terms)
     waves = np.cos(directions @ (axes * frequencies[:, None]).T + phases)
     return waves.sum(axis=1) * np.sqrt(2.0 / n_terms)
+
+
+@dataclass(frozen=True)
+class Irregularity:
+    """What every species draws last for a fruit: how irregular it is and how it bends."""
+
+    noise_amplitude: float  # relative amplitude of the smooth noise of `irregular`
+    bend: float  # the bow of `bow`, and the direction it bends to
+    bend_angle_rad: float
+    noise_seed: int
+
+
+def draw_irregularity(
+    rng: np.random.Generator, noise_range: tuple[float, float], bend_range: tuple[float, float]
+) -> dict:
+    """The `Irregularity` fields of one fruit, drawn from `rng` in their order."""
+    return {
+        "noise_amplitude": float(rng.uniform(*noise_range)),
+        "bend": float(rng.uniform(*bend_range)),
+        "bend_angle_rad": float(rng.uniform(0.0, 2.0 * np.pi)),
+        "noise_seed": int(rng.integers(0, 2**31)),
+    }
+
+
+def irregular(
+    radius: np.ndarray,
+    directions: np.ndarray,
+    *,
+    seed: int,
+    amplitude: float,
+    max_frequency: float,
+    n_terms: int = 8,
+) -> np.ndarray:
+    """`radius` with the relative irregularity of real fruit: times 1 + `amplitude` x a smooth
+    sphere noise (`smooth_sphere_noise`) drawn from `seed`."""
+    noise = smooth_sphere_noise(
+        directions, np.random.default_rng(seed), n_terms=n_terms, max_frequency=max_frequency
+    )
+    return radius * (1.0 + amplitude * noise)
 
 
 def star_mesh(

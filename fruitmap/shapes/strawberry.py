@@ -10,7 +10,7 @@ bounding box is the shoulders.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import numpy as np
 import trimesh
@@ -19,7 +19,7 @@ from fruitmap.shapes import radial_mesh
 
 
 @dataclass(frozen=True)
-class StrawberryParams:
+class StrawberryParams(radial_mesh.Irregularity):
     """The random parameters of one strawberry; lengths relative to the unit shape unless `_m`."""
 
     height_m: float
@@ -37,13 +37,6 @@ class StrawberryParams:
     # Heart shape: relative depth of a groove running down from the calyx on one side.
     heart_depth: float
     heart_angle_rad: float
-    noise_amplitude: float
-    bend: float
-    bend_angle_rad: float
-    noise_seed: int
-
-    def as_dict(self) -> dict:
-        return asdict(self)
 
 
 def strawberry_params(seed: int) -> StrawberryParams:
@@ -61,10 +54,7 @@ def strawberry_params(seed: int) -> StrawberryParams:
         calyx_depth=float(rng.uniform(0.06, 0.16)),
         heart_depth=float(rng.uniform(0.05, 0.12)) if heart else 0.0,
         heart_angle_rad=float(rng.uniform(0.0, 2.0 * np.pi)),
-        noise_amplitude=float(rng.uniform(0.02, 0.045)),
-        bend=float(rng.uniform(0.0, 0.12)),
-        bend_angle_rad=float(rng.uniform(0.0, 2.0 * np.pi)),
-        noise_seed=int(rng.integers(0, 2**31)),
+        **radial_mesh.draw_irregularity(rng, noise_range=(0.02, 0.045), bend_range=(0.0, 0.12)),
     )
 
 
@@ -78,9 +68,9 @@ def _radius(directions: np.ndarray, p: StrawberryParams) -> np.ndarray:
     # The heart groove is deepest at the shoulders and fades towards the tip.
     groove = np.exp(12.0 * (np.cos(phi - p.heart_angle_rad) - 1.0))
     radius *= 1.0 - p.heart_depth * groove * rho * np.clip(0.5 + dz, 0.0, 1.0)
-    noise_rng = np.random.default_rng(p.noise_seed)
-    noise = radial_mesh.smooth_sphere_noise(directions, noise_rng, n_terms=8, max_frequency=3.0)
-    return radius * (1.0 + p.noise_amplitude * noise)
+    return radial_mesh.irregular(
+        radius, directions, seed=p.noise_seed, amplitude=p.noise_amplitude, max_frequency=3.0
+    )
 
 
 def generate_strawberry(seed: int) -> trimesh.Trimesh:

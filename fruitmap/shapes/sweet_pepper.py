@@ -10,7 +10,7 @@ and bent slightly sideways. No peduncle stub: the top of the bounding box is the
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import numpy as np
 import trimesh
@@ -21,7 +21,7 @@ MIN_WIDTH_M = 0.05
 
 
 @dataclass(frozen=True)
-class SweetPepperParams:
+class SweetPepperParams(radial_mesh.Irregularity):
     """The random parameters of one pepper; lengths relative to the unit shape unless `_m`."""
 
     height_m: float
@@ -42,15 +42,8 @@ class SweetPepperParams:
     blossom_dimple_depth: float
     # Bottom width / top width (taper towards the blossom end).
     taper: float
-    # Cross-section ellipticity (x / y) and irregularity amplitude.
+    # Cross-section ellipticity (x / y).
     ellipticity: float
-    noise_amplitude: float
-    bend: float
-    bend_angle_rad: float
-    noise_seed: int
-
-    def as_dict(self) -> dict:
-        return asdict(self)
 
 
 def sweet_pepper_params(seed: int) -> SweetPepperParams:
@@ -80,10 +73,9 @@ def sweet_pepper_params(seed: int) -> SweetPepperParams:
         blossom_dimple_depth=float(rng.uniform(0.03, 0.1)),
         taper=float(rng.uniform(0.7, 0.95) - 0.35 * elongation),
         ellipticity=float(rng.uniform(0.9, 1.1)),
-        noise_amplitude=float(rng.uniform(0.012, 0.03)),
-        bend=float(rng.uniform(0.0, 0.05 + 0.12 * elongation)),
-        bend_angle_rad=float(rng.uniform(0.0, 2.0 * np.pi)),
-        noise_seed=int(rng.integers(0, 2**31)),
+        **radial_mesh.draw_irregularity(
+            rng, noise_range=(0.012, 0.03), bend_range=(0.0, 0.05 + 0.12 * elongation)
+        ),
     )
 
 
@@ -119,14 +111,9 @@ def _radius(directions: np.ndarray, p: SweetPepperParams) -> np.ndarray:
     radius *= 1.0 + _lobe_size_field(phi, p) * lobe_weight
     radius *= 1.0 - p.cavity_depth * np.exp(-0.5 * (theta / p.cavity_width_rad) ** 2)
     radius *= 1.0 - p.blossom_dimple_depth * np.exp(-0.5 * ((np.pi - theta) / 0.35) ** 2)
-    noise_rng = np.random.default_rng(p.noise_seed)
-    noise = radial_mesh.smooth_sphere_noise(directions, noise_rng, n_terms=8, max_frequency=2.5)
-    return radius * (1.0 + p.noise_amplitude * noise)
-
-
-def generate_sweet_pepper(seed: int) -> trimesh.Trimesh:
-    """Watertight sweet pepper `seed` in the object frame (metres, bbox-centred, +z to peduncle)."""
-    return sweet_pepper_from_params(sweet_pepper_params(seed))
+    return radial_mesh.irregular(
+        radius, directions, seed=p.noise_seed, amplitude=p.noise_amplitude, max_frequency=2.5
+    )
 
 
 def sweet_pepper_from_params(p: SweetPepperParams) -> trimesh.Trimesh:
@@ -140,3 +127,8 @@ def sweet_pepper_from_params(p: SweetPepperParams) -> trimesh.Trimesh:
     )
     vertices = radial_mesh.bow(vertices, p.bend, p.bend_angle_rad)
     return radial_mesh.finish_mesh(vertices, p.height_m)
+
+
+def generate_sweet_pepper(seed: int) -> trimesh.Trimesh:
+    """Watertight sweet pepper `seed` in the object frame (metres, bbox-centred, +z to peduncle)."""
+    return sweet_pepper_from_params(sweet_pepper_params(seed))

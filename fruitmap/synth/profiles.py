@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from fruitmap.errors import NotFoundError
+from fruitmap.errors import look_up
 
 
 @dataclass(frozen=True)
@@ -130,10 +130,5 @@ ROW_PROFILES = {profile.species: profile for profile in (SWEET_PEPPER_ROW, STRAW
 
 def row_profile(species: str) -> RowProfile:
     """The row profile of `species`; NotFoundError names the species synth can grow."""
-    try:
-        return ROW_PROFILES[species]
-    except KeyError:
-        known = ", ".join(sorted(ROW_PROFILES))
-        raise NotFoundError(
-            f"no synthetic row for species {species!r}; known: {known}", reason="UNKNOWN_SPECIES"
-        ) from None
+    message = f"no synthetic row for species {species!r}; known"
+    return look_up(ROW_PROFILES, species, message, reason="UNKNOWN_SPECIES")
