@@ -430,9 +430,10 @@ class TsdfVolume:
             return np.zeros((0, 3)), np.zeros((0, 3), np.int32), no_colors
         try:
             mesh = self._grid.extract_triangle_mesh(float(min_weight) - 0.5)
-        except RuntimeError:
-            # Open3D raises when a geometry-only grid has blocks but no surface in them.
-            if len(self.surface_points(min_weight=min_weight)) == 0:
+        except RuntimeError as error:
+            # Open3D raises when a geometry-only grid yields no triangle (blocks without a
+            # surface it meshes; a few voxels with a sign change can still give none).
+            if "has shape {0}" in str(error):
                 return np.zeros((0, 3)), np.zeros((0, 3), np.int32), no_colors
             raise
         if "positions" not in mesh.vertex or "indices" not in mesh.triangle:
