@@ -127,7 +127,9 @@ def test_bench_completer_on_given_meshes_writes_a_table_per_shape(tmp_path, caps
     assert main(argv) == 0
     document = json.loads((out / "completer.json").read_text())
     assert document["fruit_meshes"] == str(meshes) and document["mesh_scale"] == 1.0
-    assert "--fruit-meshes" in document["command"]
+    assert "--fruit-meshes" in document["command"] and f"--out {out}" in document["command"]
+    assert document["config"]["repeats"] == 1 and document["config"]["grpc"] is False
+    assert document["parameters"]["sweet_pepper"]["full"]["latent_weight"] == 3e-5
     assert [row["shape"] for row in document["cases"]] == ["round.ply", "round.ply"]
     # A sphere-like 7 cm fruit is within what the pepper prior can fit from partial views.
     assert all(row["chamfer_mm"] < 5.0 for row in document["cases"])

@@ -65,7 +65,7 @@ class BenchmarkConfig:
             raise InvalidArgumentError("--mesh-scale needs --fruit-meshes", reason="BAD_ARG")
 
     def command(self) -> str:
-        """The command line of this configuration, every option spelled out."""
+        """The command line of this configuration, every option spelled out (but --out)."""
         parts = ["fruitmap bench completer", *(f"--species {s}" for s in self.species)]
         parts += [f"--count {self.count}", f"--first-case {self.first_case}"]
         parts += [f"--threads {self.threads}", f"--device {self.device}"]
@@ -170,10 +170,11 @@ class BenchmarkReport:
         self.summary = summarise(self.runs)
         self.grpc_overhead = grpc_overhead(self.runs)
 
-    def to_json(self) -> dict[str, Any]:
+    def to_json(self, out: str | Path | None = None) -> dict[str, Any]:
+        """completer.json; `out`, the folder it is written to, completes the command line."""
         config = self.config
         return {
-            "command": config.command(),
+            "command": config.command() + (f" --out {out}" if out is not None else ""),
             "config": asdict(config),
             "date_utc": self.date_utc,
             "machine": self.machine,
@@ -209,7 +210,7 @@ class BenchmarkReport:
         """OUT/completer.json (every case) and OUT/completer.md (the tables)."""
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
-        (out / "completer.json").write_text(json.dumps(self.to_json(), indent=2) + "\n")
+        (out / "completer.json").write_text(json.dumps(self.to_json(out), indent=2) + "\n")
         (out / "completer.md").write_text(self.markdown())
         return out / "completer.json", out / "completer.md"
 
