@@ -21,6 +21,7 @@ import grpc
 
 from fruitmap import errors
 from fruitmap.completer.types import CompletionInput, CompletionResult
+from fruitmap.rpc.channel_client import ChannelClient
 from fruitmap.rpc.status import STATUS_BY_ERROR, error_info_from, retry_delay_s_from
 from fruitmap.v1 import completer_pb2, completer_pb2_grpc
 
@@ -77,7 +78,7 @@ def domain_error(rpc_error: grpc.RpcError, service: str = "completer") -> errors
     return error_type(message, reason=reason, metadata=metadata)
 
 
-class CompleterClient:
+class CompleterClient(ChannelClient):
     """Completes fruits on one or several completer workers.
 
     Args:
@@ -94,29 +95,17 @@ class CompleterClient:
         timeout_s: float = 120.0,
         max_attempts: int = 5,
     ):
-        self.target = channel_target(targets)
-        self.timeout_s = timeout_s
-        self.max_attempts = max(1, int(max_attempts))
-        limit = int(max_message_mib * 1024 * 1024)
-        self._channel = grpc.insecure_channel(
-            self.target,
+        super().__init__(
+            channel_target(targets),
+            max_message_mib=max_message_mib,
             options=[
-                ("grpc.max_receive_message_length", limit),
-                ("grpc.max_send_message_length", limit),
                 ("grpc.service_config", _SERVICE_CONFIG),
                 ("grpc.enable_retries", 0),  # our own loop honours RetryInfo instead
             ],
         )
+        self.timeout_s = timeout_s
+        self.max_attempts = max(1, int(max_attempts))
         self._stub = completer_pb2_grpc.CompleterServiceStub(self._channel)
-
-    def close(self) -> None:
-        self._channel.close()
-
-    def __enter__(self) -> CompleterClient:
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
 
     def _call(self, method, request):
         delay_s = 0.1

@@ -18,6 +18,7 @@ import grpc
 
 from fruitmap import errors
 from fruitmap.clients.completer_client import channel_target, domain_error
+from fruitmap.rpc.channel_client import ChannelClient
 from fruitmap.v1 import mapper_pb2, mapper_pb2_grpc
 
 RECONNECT_CODES = (grpc.StatusCode.UNAVAILABLE, grpc.StatusCode.CANCELLED)
@@ -33,30 +34,13 @@ class StreamSummary:
     rejections: list[tuple[int, str, str]] = field(default_factory=list)
 
 
-class MapperClient:
+class MapperClient(ChannelClient):
     """Talks to one mapper server (`HOST:PORT`)."""
 
     def __init__(self, target: str, *, timeout_s: float = 30.0, max_message_mib: float = 64.0):
-        self.target = channel_target(target)
+        super().__init__(channel_target(target), max_message_mib=max_message_mib)
         self.timeout_s = timeout_s
-        limit = int(max_message_mib * 1024 * 1024)
-        self._channel = grpc.insecure_channel(
-            self.target,
-            options=[
-                ("grpc.max_receive_message_length", limit),
-                ("grpc.max_send_message_length", limit),
-            ],
-        )
         self._stub = mapper_pb2_grpc.MapperServiceStub(self._channel)
-
-    def close(self) -> None:
-        self._channel.close()
-
-    def __enter__(self) -> MapperClient:
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
 
     def _call(self, method, request, timeout_s: float | None = None, wait_for_ready=False):
         try:

@@ -9,22 +9,19 @@ import json
 import os
 import platform
 import sys
-import tempfile
 from datetime import UTC, datetime
 from pathlib import Path
 
 
 def register(subparsers) -> None:
-    parser = subparsers.add_parser(
-        "mapper",
-        help="ingest frames per second of the mapper (decode + integrate + track)",
-        description=__doc__,
-    )
-    parser.add_argument("--dataset", help="sequence folder; default: a synthetic row")
-    parser.add_argument("--species", default="sweet_pepper")
-    parser.add_argument("--frames", type=int, default=300)
-    parser.add_argument("--fruits", type=int, default=12)
-    parser.add_argument("--seed", type=int, default=0)
+    from fruitmap.cli.bench import add_bench_parser
+    from fruitmap.cli.synthetic_row import add_row_arguments
+
+    parser = add_bench_parser(
+        subparsers, "mapper", "ingest frames per second of the mapper (decode + track + fuse)",
+        __doc__,
+    )  # fmt: skip
+    add_row_arguments(parser)
     parser.add_argument("--repeats", type=int, default=3, help="runs (default 3)")
     parser.add_argument(
         "--grpc", action="store_true", help="also through a real mapper server, 1 and N robots"
@@ -35,26 +32,13 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from fruitmap.cli.synthetic_row import dataset_or_synthetic_row
     from fruitmap.errors import InvalidArgumentError
     from fruitmap.evaluation.mapper_benchmark import MapperBenchmark, markdown
-    from fruitmap.synth.pipeline import SynthConfig, generate_sequence
 
     if args.repeats < 1:
         raise InvalidArgumentError("--repeats must be >= 1", reason="BAD_ARG")
-    with tempfile.TemporaryDirectory(prefix="fruitmap-bench-mapper-") as tmp:
-        dataset = args.dataset
-        if dataset is None:
-            dataset = Path(tmp) / "row"
-            print(f"synth: {args.frames} frames, {args.fruits} {args.species}, seed {args.seed}")
-            generate_sequence(
-                SynthConfig(
-                    out=dataset,
-                    species=args.species,
-                    n_fruits=args.fruits,
-                    n_frames=args.frames,
-                    seed=args.seed,
-                )
-            )
+    with dataset_or_synthetic_row(args) as dataset:
         result = MapperBenchmark(
             dataset, repeats=args.repeats, grpc=args.grpc, robots=args.robots
         ).run()

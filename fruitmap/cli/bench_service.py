@@ -1,6 +1,6 @@
 """`fruitmap bench service`: a row through real servers (one mapper, one then two completer
-workers) against the same row embedded (fruitmap.evaluation.service_benchmark). Writes
-OUT/service.json."""
+workers) against the same row embedded (fruitmap.evaluation.service_benchmark). Without
+--dataset it first writes a 640x480 synthetic row. Writes OUT/service.json."""
 
 from __future__ import annotations
 
@@ -9,34 +9,27 @@ import json
 import os
 import platform
 import sys
-import tempfile
 from datetime import UTC, datetime
 from pathlib import Path
 
 
 def register(subparsers) -> None:
-    parser = subparsers.add_parser(
-        "service", help="a row through real servers against the embedded run", description=__doc__
+    from fruitmap.cli.bench import add_bench_parser
+    from fruitmap.cli.synthetic_row import add_row_arguments
+
+    parser = add_bench_parser(
+        subparsers, "service", "a row through real servers against the embedded run", __doc__
     )
-    parser.add_argument("--dataset", help="sequence folder; default: a synthetic row")
-    parser.add_argument("--frames", type=int, default=300)
-    parser.add_argument("--fruits", type=int, default=12)
-    parser.add_argument("--seed", type=int, default=0)
+    add_row_arguments(parser)
     parser.add_argument("--out", default="bench_out/service", help="output folder")
     parser.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
+    from fruitmap.cli.synthetic_row import dataset_or_synthetic_row
     from fruitmap.evaluation import service_benchmark
-    from fruitmap.synth.pipeline import SynthConfig, generate_sequence
 
-    with tempfile.TemporaryDirectory(prefix="fruitmap-bench-service-row-") as tmp:
-        dataset = args.dataset
-        if dataset is None:
-            dataset = Path(tmp) / "row"
-            generate_sequence(
-                SynthConfig(out=dataset, n_fruits=args.fruits, n_frames=args.frames, seed=args.seed)
-            )
+    with dataset_or_synthetic_row(args) as dataset:
         result = service_benchmark.run(dataset)
     document = {
         "command": "fruitmap " + " ".join(sys.argv[1:]),

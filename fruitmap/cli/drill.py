@@ -8,7 +8,6 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import tempfile
 from datetime import UTC, datetime
 from pathlib import Path
 
@@ -19,11 +18,10 @@ def register(subparsers) -> None:
     parser = subparsers.add_parser(
         "drill", help="a fault drill of the mapper service", description=__doc__
     )
+    from fruitmap.cli.synthetic_row import add_row_arguments
+
     parser.add_argument("name", choices=DRILLS)
-    parser.add_argument("--dataset", help="sequence folder; default: a synthetic row")
-    parser.add_argument("--frames", type=int, default=300)
-    parser.add_argument("--fruits", type=int, default=12)
-    parser.add_argument("--seed", type=int, default=0)
+    add_row_arguments(parser)
     parser.add_argument("--kills", type=int, default=10, help="mapper-kills, completer-kills")
     parser.add_argument("--down-s", type=float, default=30.0, help="workers-down")
     parser.add_argument("--count", type=int, default=1000, help="malformed-frames")
@@ -32,16 +30,10 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from fruitmap.cli.synthetic_row import dataset_or_synthetic_row
     from fruitmap.evaluation import drills
-    from fruitmap.synth.pipeline import SynthConfig, generate_sequence
 
-    with tempfile.TemporaryDirectory(prefix="fruitmap-drill-") as tmp:
-        dataset = args.dataset
-        if dataset is None:
-            dataset = Path(tmp) / "row"
-            generate_sequence(
-                SynthConfig(out=dataset, n_fruits=args.fruits, n_frames=args.frames, seed=args.seed)
-            )
+    with dataset_or_synthetic_row(args) as dataset:
         if args.name == "mapper-kills":
             result = drills.mapper_kills(dataset, kills=args.kills, seed=args.seed)
         elif args.name == "completer-kills":

@@ -10,6 +10,7 @@ Embedded (the mapper and the completer in this process) unless `--completer` nam
 from __future__ import annotations
 
 import argparse
+import contextlib
 
 
 def _common(parser: argparse.ArgumentParser) -> None:
@@ -78,16 +79,35 @@ def _settings(args):
     return map_settings(**parse_map_params(args.map_param))
 
 
-def _completer(args):
+def _run_options(args, settings, completer) -> dict:
+    """What run and eval pass alike to the mapper runs."""
+    return {
+        "settings": settings,
+        "completer": completer,
+        "completion_workers": args.workers,
+        "progress": True,
+    }
+
+
+@contextlib.contextmanager
+def _completer(args, needed: bool = True):
+    """The completer of --completer (remote) or in this process; None if not `needed`."""
     import torch
 
     from fruitmap.mapper.completers import make_completer
     from fruitmap.torch_device import checked_device
 
+    if not needed:
+        yield None
+        return
     if not args.completer:
         checked_device(args.device)
         torch.set_num_threads(args.threads)
-    return make_completer(args.completer, device=args.device)
+    completer = make_completer(args.completer, device=args.device)
+    try:
+        yield completer
+    finally:
+        completer.close()
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -96,20 +116,13 @@ def _run(args: argparse.Namespace) -> int:
     if args.mapper:
         return _run_remote(args)
     settings = _settings(args)
-    completer = None if args.no_completion else _completer(args)
-    try:
+    with _completer(args, needed=not args.no_completion) as completer:
         summary = run_sequence(
             args.dataset,
             args.out,
-            settings=settings,
-            completer=completer,
-            completion_workers=args.workers,
             perfect_tracking=args.perfect_tracking,
-            progress=True,
+            **_run_options(args, settings, completer),
         )
-    finally:
-        if completer is not None:
-            completer.close()
     statuses = ", ".join(f"{n} {s}" for s, n in sorted(summary.statuses.items())) or "none"
     print(
         f"{summary.frames} frames at {summary.ingest_fps:.1f} fps ingest; {summary.fruits} "
@@ -159,20 +172,14 @@ def _eval(args: argparse.Namespace) -> int:
     from fruitmap.evaluation.row_evaluation import evaluate_row
 
     settings = _settings(args)
-    completer = _completer(args)
-    try:
+    with _completer(args) as completer:
         report = evaluate_row(
             args.dataset,
             args.out,
-            settings=settings,
-            completer=completer,
-            completion_workers=args.workers,
             perfect_tracking=not args.no_perfect_tracking,
             oracle=not args.no_oracle,
-            progress=True,
+            **_run_options(args, settings, completer),
         )
-    finally:
-        completer.close()
     print(summary_line(report))
     print(f"report: {Path(args.out) / 'report.md'}")
     return 0

@@ -119,19 +119,16 @@ class RowsBenchmark:
         return json.loads(path.read_text()) if self.resume and path.is_file() else None
 
     def _synth(self, spec: RowSpec, folder: Path) -> Path:
-        from fruitmap.synth.pipeline import SynthConfig, generate_sequence
+        from fruitmap.synth.pipeline import generate_row
 
         if not (folder / "poses.txt").is_file():
-            generate_sequence(
-                SynthConfig(
-                    out=folder,
-                    species=spec.species,
-                    n_fruits=self.fruits,
-                    n_frames=self.frames,
-                    seed=spec.seed,
-                    pose_noise_m_per_m=spec.pose_noise,
-                    overwrite=True,
-                )
+            generate_row(
+                folder,
+                species=spec.species,
+                fruits=self.fruits,
+                frames=self.frames,
+                seed=spec.seed,
+                pose_noise_m_per_m=spec.pose_noise,
             )
         return folder
 

@@ -69,6 +69,29 @@ class SynthResult:
         return self.n_frames / loop if loop > 0 else float("inf")
 
 
+def generate_row(
+    out: Path,
+    *,
+    species: str = "sweet_pepper",
+    fruits: int = 12,
+    frames: int = 300,
+    seed: int = 0,
+    pose_noise_m_per_m: float = 0.0,
+) -> SynthResult:
+    """A 640x480 row into a new folder `out` (what benchmarks and drills map)."""
+    return generate_sequence(
+        SynthConfig(
+            out=Path(out),
+            species=species,
+            n_fruits=fruits,
+            n_frames=frames,
+            seed=seed,
+            pose_noise_m_per_m=pose_noise_m_per_m,
+            overwrite=True,
+        )
+    )
+
+
 def generate_sequence(config: SynthConfig) -> SynthResult:
     """Write one synthetic sequence folder to `config.out`."""
     config.validate()

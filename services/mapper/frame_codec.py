@@ -26,6 +26,15 @@ def _bad(message: str, reason: str, field: str) -> InvalidArgumentError:
     return InvalidArgumentError(message, reason=reason, metadata={"field": field})
 
 
+def _check_uint16(image: np.ndarray, field: str, reason: str, alternative: str) -> None:
+    if image.dtype != np.uint16 or image.ndim != 2:
+        raise _bad(
+            f"{field} must be single-channel uint16{alternative}, got {image.dtype} {image.shape}",
+            reason,
+            field,
+        )
+
+
 def frame_from_proto(
     message, *, K: np.ndarray | None, size: tuple[int, int] | None, depth_scale: float
 ) -> MapperFrame:
@@ -59,13 +68,7 @@ def frame_from_proto(
             )
     depth = _depth(message, depth_scale)
     instances = image_from_proto(message.instances, "frame.instances")
-    if instances.dtype != np.uint16 or instances.ndim != 2:
-        raise _bad(
-            f"frame.instances must be single-channel uint16, got {instances.dtype} "
-            f"{instances.shape}",
-            "BAD_IMAGE",
-            "frame.instances",
-        )
+    _check_uint16(instances, "frame.instances", "BAD_IMAGE", "")
     color = None
     if message.HasField("color"):
         color = image_from_proto(message.color, "frame.color")
@@ -94,13 +97,7 @@ def _depth(message, session_depth_scale: float) -> np.ndarray:
             raise _bad("frame.depth must be single-channel", "BAD_DEPTH", "frame.depth")
         return depth  # metres already
     scale = message.depth_scale or session_depth_scale
-    if depth.dtype != np.uint16 or depth.ndim != 2:
-        raise _bad(
-            f"frame.depth must be single-channel uint16 (sensor units) or raw float32 (metres), "
-            f"got {depth.dtype} {depth.shape}",
-            "BAD_DEPTH",
-            "frame.depth",
-        )
+    _check_uint16(depth, "frame.depth", "BAD_DEPTH", " (sensor units) or raw float32 (metres)")
     try:
         return depth_from_units(depth, scale)
     except InvalidArgumentError as error:

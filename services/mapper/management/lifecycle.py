@@ -40,18 +40,28 @@ def freeze(submap: FruitSubmap, message: str) -> None:
     submap.generation += 1
 
 
+def _settle_candidate(
+    panoptic_map: PanopticMap, submap: FruitSubmap, expired: bool, events: LifecycleEvents
+) -> None:
+    """Confirms a candidate seen often enough; discards it once its window has `expired`."""
+    if submap.sightings >= panoptic_map.settings.confirm_observations:
+        panoptic_map.confirm(submap)
+        events.confirmed.append(submap)
+    elif expired:
+        panoptic_map.discard(submap)
+        events.discarded += 1
+
+
 def tick(panoptic_map: PanopticMap, frame_count: int) -> LifecycleEvents:
     """Confirms, discards and freezes after frame `frame_count` was integrated."""
     settings = panoptic_map.settings
     events = LifecycleEvents()
     for submap in list(panoptic_map.submaps.values()):
         if submap.status is FruitStatus.CANDIDATE:
-            if submap.sightings >= settings.confirm_observations:
-                panoptic_map.confirm(submap)
-                events.confirmed.append(submap)
-            elif frame_count - submap.first_seen + 1 >= settings.confirm_window_frames:
-                panoptic_map.discard(submap)
-                events.discarded += 1
+            window = frame_count - submap.first_seen + 1
+            _settle_candidate(
+                panoptic_map, submap, window >= settings.confirm_window_frames, events
+            )
         elif submap.status is FruitStatus.TRACKING:
             missed = frame_count - submap.last_seen
             if missed >= settings.freeze_after_missed_frames:
@@ -63,16 +73,10 @@ def tick(panoptic_map: PanopticMap, frame_count: int) -> LifecycleEvents:
 def freeze_all(panoptic_map: PanopticMap) -> LifecycleEvents:
     """At the end of a session: confirmable candidates confirmed, the rest dropped, every
     tracked fruit frozen."""
-    settings = panoptic_map.settings
     events = LifecycleEvents()
     for submap in list(panoptic_map.submaps.values()):
         if submap.status is FruitStatus.CANDIDATE:
-            if submap.sightings >= settings.confirm_observations:
-                panoptic_map.confirm(submap)
-                events.confirmed.append(submap)
-            else:
-                panoptic_map.discard(submap)
-                events.discarded += 1
+            _settle_candidate(panoptic_map, submap, True, events)
         if submap.status is FruitStatus.TRACKING:
             freeze(submap, "session closed: frozen")
             events.frozen.append(submap)

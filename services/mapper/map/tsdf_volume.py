@@ -146,12 +146,12 @@ class TsdfVolume:
             )
         self._o3d, self._o3c = o3d, o3c
         self._device = _checked_device(o3c, device)
-        self._voxel_m = float(voxel_m)
-        self._truncation_voxels = float(truncation_voxels)
-        self._block_resolution = int(block_resolution)
-        self._with_color = bool(with_color)
-        self._depth_range_m = (depth_min, depth_max)
-        self._names = ("tsdf", "weight", "color") if self._with_color else ("tsdf", "weight")
+        self.voxel_m = float(voxel_m)
+        self.truncation_voxels = float(truncation_voxels)
+        self.block_resolution = int(block_resolution)
+        self.with_color = bool(with_color)
+        self.depth_range_m = (depth_min, depth_max)
+        self._names = ("tsdf", "weight", "color") if self.with_color else ("tsdf", "weight")
         self._grid = self._new_grid(max(1, int(initial_blocks)))
 
     def _new_grid(self, capacity: int):
@@ -160,33 +160,11 @@ class TsdfVolume:
             list(self._names),
             [o3c.float32] * len(self._names),
             [[3] if name == "color" else [1] for name in self._names],
-            voxel_size=self._voxel_m,
-            block_resolution=self._block_resolution,
+            voxel_size=self.voxel_m,
+            block_resolution=self.block_resolution,
             block_count=capacity,
             device=self._device,
         )
-
-    # -- settings -------------------------------------------------------------------------------
-
-    @property
-    def voxel_m(self) -> float:
-        return self._voxel_m
-
-    @property
-    def truncation_voxels(self) -> float:
-        return self._truncation_voxels
-
-    @property
-    def block_resolution(self) -> int:
-        return self._block_resolution
-
-    @property
-    def with_color(self) -> bool:
-        return self._with_color
-
-    @property
-    def depth_range_m(self) -> tuple[float, float]:
-        return self._depth_range_m
 
     # -- integration ----------------------------------------------------------------------------
 
@@ -213,7 +191,7 @@ class TsdfVolume:
         T_camera_world = _camera_from_world(T_world_camera)
         color = self._checked_color(color, depth.shape)
 
-        depth_min, depth_max = self._depth_range_m
+        depth_min, depth_max = self.depth_range_m
         with np.errstate(invalid="ignore"):
             valid = (depth >= depth_min) & (depth <= depth_max)
         valid_count = int(np.count_nonzero(valid))
@@ -236,7 +214,7 @@ class TsdfVolume:
                     T_camera_world_t,
                     1.0,
                     o3d_depth_max,
-                    self._truncation_voxels,
+                    self.truncation_voxels,
                 )
         if blocks is None:
             blocks = self._band_blocks(depth, valid, K, T_camera_world)
@@ -247,8 +225,8 @@ class TsdfVolume:
         K_sample = K.copy()
         K_sample[:2, 2] += 0.5
         K_sample_t = o3c.Tensor(K_sample, o3c.float64)
-        common = (T_camera_world_t, 1.0, o3d_depth_max, self._truncation_voxels)
-        if self._with_color:
+        common = (T_camera_world_t, 1.0, o3d_depth_max, self.truncation_voxels)
+        if self.with_color:
             # Float colour is read as [0, 1] and stored x 255.
             color_image = self._image(color.astype(np.float32) * np.float32(1.0 / 255.0))
             self._grid.integrate(blocks, depth_image, color_image, K_sample_t, K_sample_t, *common)
@@ -256,7 +234,7 @@ class TsdfVolume:
             self._grid.integrate(blocks, depth_image, K_sample_t, *common)
 
     def _checked_color(self, color: Any, shape: tuple[int, ...]) -> np.ndarray | None:
-        if not self._with_color:
+        if not self.with_color:
             return None
         if color is None:
             # Integrating depth alone would still count the frame in the colour's running mean.
@@ -339,10 +317,10 @@ class TsdfVolume:
         z = depth[v, u]
         R_world_camera = T_camera_world[:3, :3].T
         origin_world = -R_world_camera @ T_camera_world[:3, 3]
-        block_m = self._voxel_m * self._block_resolution
-        samples = int(np.ceil(self._truncation_voxels)) + 1
+        block_m = self.voxel_m * self.block_resolution
+        samples = int(np.ceil(self.truncation_voxels)) + 1
         offsets = np.linspace(-1.0, 1.0, samples, dtype=np.float32)
-        band_offsets = offsets * np.float32(self._truncation_voxels * self._voxel_m)
+        band_offsets = offsets * np.float32(self.truncation_voxels * self.voxel_m)
         # Per world axis, in block units, 1-D float32 arrays (several times faster in numpy
         # than (N, samples, 3) arrays): the sample points and their block keys.
         keys, low, extent = [], [], []
@@ -386,7 +364,7 @@ class TsdfVolume:
         tsdf = values["tsdf"][..., 0]
         seen = values["weight"][..., 0] >= min_weight
         codes = _block_codes(keys)
-        r = self._block_resolution
+        r = self.block_resolution
         parts = []
         for axis in range(3):
             # Voxel arrays are indexed (block, z, y, x): world axis x is array axis 3.
@@ -413,7 +391,7 @@ class TsdfVolume:
             t0, t1 = t0[block, z, y, x], t1[block, z, y, x]
             points[:, axis] += t0 / (t0 - t1)
             parts.append(points)
-        points = np.concatenate(parts) * self._voxel_m
+        points = np.concatenate(parts) * self.voxel_m
         if max_points is not None and len(points) > max_points:
             keep = np.random.default_rng(rng).choice(len(points), int(max_points), replace=False)
             points = points[np.sort(keep)]
@@ -425,7 +403,7 @@ class TsdfVolume:
         Colours are None for a geometry-only volume. Arrays are in a canonical order.
         """
         _check_min_weight(min_weight)
-        no_colors = np.zeros((0, 3), np.uint8) if self._with_color else None
+        no_colors = np.zeros((0, 3), np.uint8) if self.with_color else None
         if self.is_empty:
             return np.zeros((0, 3)), np.zeros((0, 3), np.int32), no_colors
         try:
@@ -441,7 +419,7 @@ class TsdfVolume:
         vertices = mesh.vertex.positions.cpu().numpy().astype(np.float64)
         faces = mesh.triangle.indices.cpu().numpy().astype(np.int64)
         colors = None
-        if self._with_color:
+        if self.with_color:
             # Open3D hands colours back in [0, 1].
             colors01 = mesh.vertex.colors.cpu().numpy()
             colors = np.clip(np.round(colors01 * 255.0), 0, 255).astype(np.uint8)
@@ -459,8 +437,8 @@ class TsdfVolume:
 
     def bytes_per_block(self) -> int:
         """Key plus voxel values of one block."""
-        per_voxel = 4 + 4 + (12 if self._with_color else 0)  # tsdf, weight, RGB as float32
-        return 3 * 4 + per_voxel * self._block_resolution**3
+        per_voxel = 4 + 4 + (12 if self.with_color else 0)  # tsdf, weight, RGB as float32
+        return 3 * 4 + per_voxel * self.block_resolution**3
 
     def memory_bytes(self) -> int:
         """Bytes of the block buffers Open3D holds: its capacity (>= block_count) x block size.
@@ -473,14 +451,14 @@ class TsdfVolume:
 
     def to_arrays(self) -> dict[str, np.ndarray]:
         """Settings and active blocks (sorted by key) as arrays, for np.savez; see from_arrays."""
-        r = self._block_resolution
+        r = self.block_resolution
         arrays: dict[str, np.ndarray] = {
             "version": np.array(CHECKPOINT_VERSION),
-            "voxel_m": np.array(self._voxel_m),
-            "truncation_voxels": np.array(self._truncation_voxels),
+            "voxel_m": np.array(self.voxel_m),
+            "truncation_voxels": np.array(self.truncation_voxels),
             "block_resolution": np.array(r),
-            "with_color": np.array(self._with_color),
-            "depth_range_m": np.array(self._depth_range_m),
+            "with_color": np.array(self.with_color),
+            "depth_range_m": np.array(self.depth_range_m),
             # So that a restored volume grows when the original would have.
             "capacity": np.array(self._grid.hashmap().capacity()),
         }
@@ -491,7 +469,7 @@ class TsdfVolume:
 
     def _active_blocks(self, names: tuple[str, ...] | list[str]):
         """Keys (M, 3) int64 sorted by _block_codes and {name: (M, r, r, r, C) float32 copies}."""
-        r = self._block_resolution
+        r = self.block_resolution
         hashmap = self._grid.hashmap()
         if hashmap.size() == 0:
             empty = {n: np.zeros((0, r, r, r, 3 if n == "color" else 1), np.float32) for n in names}

@@ -102,6 +102,18 @@ def _checked_image_shape(image_shape: Any) -> tuple[int, int]:
     return shape  # type: ignore[return-value]
 
 
+def _greedy(pairs: list[Match], key) -> list[Match]:
+    """One-to-one matches: the pairs in `key` order, each taken unless its label or its submap
+    already is."""
+    matches, labels, submaps = [], set(), set()
+    for match in sorted(pairs, key=key):
+        if match.label not in labels and match.submap_id not in submaps:
+            matches.append(match)
+            labels.add(match.label)
+            submaps.add(match.submap_id)
+    return matches
+
+
 def _detection_points(detection, depth, K, T_world_camera, band_m: float) -> np.ndarray:
     """World points of the detection's pixels near its median depth (at most ~400)."""
     x0, y0, x1, y1 = detection.box
@@ -297,13 +309,9 @@ class ProjectiveIouTracker:
                         pairs.append(pair)
 
         # 3. Greedy, best IoU first, one-to-one (ties broken by label, then submap id).
-        pairs.sort(key=lambda m: (-m.iou, m.label, m.submap_id))
-        matches, labels_taken, submaps_taken = [], set(), set()
-        for match in pairs:
-            if match.label not in labels_taken and match.submap_id not in submaps_taken:
-                matches.append(match)
-                labels_taken.add(match.label)
-                submaps_taken.add(match.submap_id)
+        matches = _greedy(pairs, lambda m: (-m.iou, m.label, m.submap_id))
+        labels_taken = {m.label for m in matches}
+        submaps_taken = {m.submap_id for m in matches}
 
         # 4. What is left: a fruit whose newly visible part the submap never saw.
         matches += self._proximity_matches(
@@ -369,14 +377,7 @@ class ProjectiveIouTracker:
                 if extent > 1.2 * height or extent > MAX_EXTENT_GROWTH * largest:
                     continue
                 pairs.append(Match(detection.label, target.submap_id, 0.0, distance))
-        pairs.sort(key=lambda m: (m.depth_error_m, m.label, m.submap_id))
-        matches, labels, submaps = [], set(), set()
-        for match in pairs:
-            if match.label not in labels and match.submap_id not in submaps:
-                matches.append(match)
-                labels.add(match.label)
-                submaps.add(match.submap_id)
-        return matches
+        return _greedy(pairs, lambda m: (m.depth_error_m, m.label, m.submap_id))
 
     def _score(
         self,

@@ -1,0 +1,33 @@
+"""What every fruitmap client has: one gRPC channel to its target, message limits, closing."""
+
+from __future__ import annotations
+
+import grpc
+
+MiB = 1024 * 1024
+
+
+class ChannelClient:
+    """Opens `target` with send and receive limits of `max_message_mib` (the servers' default
+    is 64 MiB too) plus `options`; a context manager that closes the channel."""
+
+    def __init__(self, target: str, *, max_message_mib: float = 64.0, options=()):
+        limit = int(max_message_mib * MiB)
+        self.target = target
+        self._channel = grpc.insecure_channel(
+            target,
+            options=[
+                ("grpc.max_receive_message_length", limit),
+                ("grpc.max_send_message_length", limit),
+                *options,
+            ],
+        )
+
+    def close(self) -> None:
+        self._channel.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
