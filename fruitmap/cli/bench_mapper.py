@@ -6,10 +6,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import platform
-import sys
-from datetime import UTC, datetime
 from pathlib import Path
 
 
@@ -35,6 +31,7 @@ def run(args: argparse.Namespace) -> int:
     from fruitmap.cli.synthetic_row import dataset_or_synthetic_row
     from fruitmap.errors import InvalidArgumentError
     from fruitmap.evaluation.mapper_benchmark import MapperBenchmark, markdown
+    from fruitmap.evaluation.provenance import provenance
 
     if args.repeats < 1:
         raise InvalidArgumentError("--repeats must be >= 1", reason="BAD_ARG")
@@ -45,9 +42,7 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     document = {
-        "command": "fruitmap " + " ".join(sys.argv[1:]),
-        "machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} CPUs",
-        "date": datetime.now(UTC).isoformat(timespec="seconds"),
+        **provenance(),
         "synthetic_row": None if args.dataset else vars(args) | {"func": None},
         **result.to_dict(),
     }

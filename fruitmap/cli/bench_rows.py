@@ -7,10 +7,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import platform
-import sys
-from datetime import UTC, datetime
 from pathlib import Path
 
 
@@ -34,6 +30,7 @@ def register(subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     import torch
 
+    from fruitmap.evaluation.provenance import provenance
     from fruitmap.evaluation.rows_benchmark import RowsBenchmark, RowSpec, markdown
     from fruitmap.mapper.completers import InProcessCompleter
 
@@ -54,9 +51,7 @@ def run(args: argparse.Namespace) -> int:
     result = benchmark.run()
     out = Path(args.out)
     document = {
-        "command": "fruitmap " + " ".join(sys.argv[1:]),
-        "machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} CPUs",
-        "date": datetime.now(UTC).isoformat(timespec="seconds"),
+        **provenance(),
         "rows": result.rows,
     }
     (out / "rows.json").write_text(json.dumps(document, indent=2, default=str))

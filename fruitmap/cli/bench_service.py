@@ -6,10 +6,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import platform
-import sys
-from datetime import UTC, datetime
 from pathlib import Path
 
 
@@ -28,13 +24,12 @@ def register(subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     from fruitmap.cli.synthetic_row import dataset_or_synthetic_row
     from fruitmap.evaluation import service_benchmark
+    from fruitmap.evaluation.provenance import provenance
 
     with dataset_or_synthetic_row(args) as dataset:
         result = service_benchmark.run(dataset)
     document = {
-        "command": "fruitmap " + " ".join(sys.argv[1:]),
-        "machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} CPUs",
-        "date": datetime.now(UTC).isoformat(timespec="seconds"),
+        **provenance(),
         **result,
     }
     out = Path(args.out)

@@ -13,7 +13,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import statistics
 import tempfile
 import time
@@ -38,10 +37,6 @@ def register(subparsers) -> None:
     parser.set_defaults(func=run)
 
 
-def _machine() -> str:
-    return f"{platform.processor() or platform.machine()}, {os.cpu_count()} CPUs visible"
-
-
 def _load() -> str:
     """1-minute load average: on a shared machine it says how much of the CPU the run had."""
     try:
@@ -52,6 +47,7 @@ def _load() -> str:
 
 def run(args: argparse.Namespace) -> int:
     from fruitmap.errors import InvalidArgumentError
+    from fruitmap.evaluation.provenance import git_commit, machine
     from fruitmap.synth.pipeline import SynthConfig, generate_sequence
 
     if args.repeats < 1:
@@ -98,8 +94,9 @@ def run(args: argparse.Namespace) -> int:
         "command": "fruitmap bench synth "
         + " ".join(f"--species {s}" for s in species_list)
         + f" --frames {args.frames} --fruits {args.fruits} --repeats {args.repeats}",
-        "machine": _machine(),
+        "machine": machine(),
         "date": datetime.now(UTC).isoformat(timespec="seconds"),
+        "git_commit": git_commit(),
         "load_before": load_before,
         "load_after": _load(),
         "results": results,

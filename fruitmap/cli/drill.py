@@ -7,8 +7,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
-from datetime import UTC, datetime
 from pathlib import Path
 
 DRILLS = ("mapper-kills", "completer-kills", "workers-down", "malformed-frames")
@@ -32,6 +30,7 @@ def register(subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     from fruitmap.cli.synthetic_row import dataset_or_synthetic_row
     from fruitmap.evaluation import drills
+    from fruitmap.evaluation.provenance import provenance
 
     with dataset_or_synthetic_row(args) as dataset:
         if args.name == "mapper-kills":
@@ -44,8 +43,7 @@ def run(args: argparse.Namespace) -> int:
             result = drills.malformed_frames(dataset, count=args.count, seed=args.seed)
     document = {
         "drill": args.name,
-        "command": "fruitmap " + " ".join(sys.argv[1:]),
-        "date": datetime.now(UTC).isoformat(timespec="seconds"),
+        **provenance(),
         **result,
     }
     out = Path(args.out)

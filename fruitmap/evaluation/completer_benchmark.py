@@ -13,8 +13,6 @@ completer.md.
 from __future__ import annotations
 
 import json
-import platform
-import subprocess
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
@@ -26,6 +24,7 @@ import numpy as np
 
 from fruitmap.errors import FruitmapError, InvalidArgumentError
 from fruitmap.evaluation.harness import VARIANTS, Score, score, wire_cases, with_params
+from fruitmap.evaluation.provenance import git_commit, machine
 
 GRPC_VARIANT = "full_grpc"
 DEFAULT_SPECIES = ("sweet_pepper", "strawberry")
@@ -232,7 +231,7 @@ class CompleterBenchmark:
         shapes = None
         if config.fruit_meshes is not None:
             shapes = given_shapes(config.fruit_meshes, config.mesh_scale)
-        commit = _git_commit()  # now: the code and priors below are loaded at this commit
+        commit = git_commit()  # now: the code and priors below are loaded at this commit
         torch.set_num_threads(config.threads)
         priors = self._priors()
         runs: list[CaseRun] = []
@@ -244,7 +243,7 @@ class CompleterBenchmark:
             config=config,
             git_commit=commit,
             date_utc=datetime.now(UTC).strftime("%Y-%m-%d %H:%M"),
-            machine=f"{platform.machine()} {platform.processor() or ''}".strip(),
+            machine=machine(),
             duration_s=time.perf_counter() - started,
             runs=runs,
             parameters=self._parameters(),
@@ -506,17 +505,3 @@ def shape_table(runs: list[CaseRun], variant: str = "full") -> str:
                 f"| {_mean([r.value('scale') for r in ok]):.2f} | {counts} |"
             )
     return "\n".join(lines) + "\n"
-
-
-def _git_commit() -> str:
-    """The commit the bench ran on (with `-dirty` when files differ), or "" outside git."""
-    try:
-        return subprocess.run(
-            ["git", "describe", "--always", "--dirty"],
-            cwd=Path(__file__).resolve().parent,
-            capture_output=True,
-            text=True,
-            timeout=10,
-        ).stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        return ""

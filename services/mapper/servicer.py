@@ -3,7 +3,8 @@
 No mapping here: sessions and their Mappers live in session.py, errors become statuses in one
 place (fruitmap.rpc.status). StreamFrames reads one frame, integrates it and acknowledges it
 before it reads the next, so a robot that sends faster than the mapper integrates is held back
-by gRPC's flow control instead of filling memory (docs/api.md, "Flow control").
+by gRPC's flow control instead of filling memory (docs/api.md, "MapperService for clients",
+flow control).
 """
 
 from __future__ import annotations
