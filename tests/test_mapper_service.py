@@ -278,7 +278,15 @@ def test_a_cancelled_stream_leaves_the_session_intact(client, frames):
     assert 4 <= last < len(frames) - 1
     rest = [f for f in frames if f.index > last]
     acks = _stream(client, "robot-1", rest)
-    assert all(a.status == mapper_pb2.FRAME_STATUS_INTEGRATED for a in acks)
+    # The frame read ahead when the cancel came may still have been integrated after the
+    # GetSession above: resent, it is acknowledged DUPLICATE, never integrated twice.
+    statuses = [a.status for a in acks]
+    duplicates = statuses.count(mapper_pb2.FRAME_STATUS_DUPLICATE)
+    assert (
+        duplicates <= 2
+        and statuses[:duplicates] == [mapper_pb2.FRAME_STATUS_DUPLICATE] * duplicates
+    )
+    assert set(statuses[duplicates:]) == {mapper_pb2.FRAME_STATUS_INTEGRATED}
     assert client.get_session("robot-1").frames_integrated == len(frames)
 
 
