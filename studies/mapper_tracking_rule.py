@@ -40,6 +40,8 @@ from pathlib import Path
 
 import numpy as np
 
+from fruitmap.geometry.sphere_points import facing_hemisphere
+
 THREADS = 2
 VOXEL_M = 0.003
 ACTIVE_FRAMES = 10
@@ -163,17 +165,6 @@ def _score(submaps: list[_Submap], truth_detections: Counter) -> dict:
     }
 
 
-def _hemisphere(centre: np.ndarray, radius: float, toward: np.ndarray) -> np.ndarray:
-    """Points on the half of a sphere that faces `toward`, about a voxel apart (Fibonacci)."""
-    count = int(4 * np.pi * radius**2 / VOXEL_M**2)
-    i = np.arange(count) + 0.5
-    polar, azimuth = np.arccos(1 - 2 * i / count), np.pi * (1 + 5**0.5) * i
-    unit = np.stack(
-        [np.cos(azimuth) * np.sin(polar), np.sin(azimuth) * np.sin(polar), np.cos(polar)], axis=1
-    )
-    return centre + radius * unit[unit @ (toward - centre) > 0]
-
-
 def _cost_in_view(K: np.ndarray, shape: tuple[int, int], repeats: int = 200) -> tuple:
     """associate() ms (median, p95) with 10 fruit-sized targets all in view, 6 detected."""
     from fruitmap.mapper.tracking.detections import detections_in_frame
@@ -188,7 +179,7 @@ def _cost_in_view(K: np.ndarray, shape: tuple[int, int], repeats: int = 200) -> 
     for k in range(10):
         # 4 cm spheres on a 5 x 2 grid 0.5-0.6 m away: they fill most of a 640x480 frame.
         centre = np.array([-0.2 + 0.1 * (k % 5), -0.07 + 0.14 * (k // 5), 0.5 + 0.01 * k])
-        points = _hemisphere(centre, 0.04, np.zeros(3))
+        points = facing_hemisphere(centre, 0.04, np.zeros(3), VOXEL_M)
         targets.append(TrackTarget(k, "sweet_pepper", points, VOXEL_M))
     # The frame: the rendered targets themselves, nearer ones win; 6 of them detected.
     depth = np.full(shape, np.inf, np.float32)

@@ -10,6 +10,7 @@ import pytest
 
 from fruitmap.errors import InvalidArgumentError
 from fruitmap.geometry.camera import look_at, pixel_directions
+from fruitmap.geometry.sphere_points import facing_hemisphere
 from fruitmap.mapper.tracking.detections import Detection, detections_in_frame
 from fruitmap.mapper.tracking.projective_iou import (
     ProjectiveIouTracker,
@@ -32,14 +33,7 @@ LEFT_CENTRE, RIGHT_CENTRE = CENTRE - RADIUS * RIGHT, CENTRE + RADIUS * RIGHT
 
 
 def _hemisphere(centre: np.ndarray, toward: np.ndarray, spacing: float = VOXEL_M) -> np.ndarray:
-    """Points on the half of the sphere facing `toward`, about `spacing` apart (Fibonacci)."""
-    count = int(4 * np.pi * RADIUS**2 / spacing**2)
-    i = np.arange(count) + 0.5
-    polar, azimuth = np.arccos(1 - 2 * i / count), np.pi * (1 + 5**0.5) * i
-    unit = np.stack(
-        [np.cos(azimuth) * np.sin(polar), np.sin(azimuth) * np.sin(polar), np.cos(polar)], axis=1
-    )
-    return centre + RADIUS * unit[unit @ (toward - centre) > 0]
+    return facing_hemisphere(centre, RADIUS, toward, spacing)
 
 
 @functools.cache

@@ -7,6 +7,7 @@ import pytest
 
 from fruitmap.errors import InvalidArgumentError
 from fruitmap.geometry.camera import look_at, pixel_directions
+from fruitmap.geometry.sphere_points import fibonacci_directions
 from fruitmap.mapper.map import tsdf_volume
 from fruitmap.mapper.map.tsdf_volume import TsdfVolume
 
@@ -76,15 +77,6 @@ def sphere():
     return _sphere_volume()
 
 
-def _fibonacci_sphere(count: int) -> np.ndarray:
-    i = np.arange(count) + 0.5
-    polar = np.arccos(1 - 2 * i / count)
-    azimuth = np.pi * (1 + 5**0.5) * i
-    return np.stack(
-        [np.sin(polar) * np.cos(azimuth), np.sin(polar) * np.sin(azimuth), np.cos(polar)], axis=1
-    )
-
-
 def _nearest_distances(queries: np.ndarray, points: np.ndarray) -> np.ndarray:
     from scipy.spatial import cKDTree
 
@@ -112,7 +104,7 @@ def test_sphere_surface_lies_within_one_voxel_and_is_unbiased(sphere):
 def test_sphere_points_cover_every_part_that_cameras_saw(sphere):
     volume, poses = sphere
     points = volume.surface_points()
-    normals = _fibonacci_sphere(600)
+    normals = fibonacci_directions(600)
     on_sphere = SPHERE_CENTRE + SPHERE_RADIUS * normals
     # Seen well: within 60 deg of the line of sight of at least two cameras.
     to_cameras = np.stack([T[:3, 3] for T in poses])[None, :, :] - on_sphere[:, None, :]
