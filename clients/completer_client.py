@@ -4,17 +4,18 @@ Several workers are one channel with gRPC's client-side `round_robin` policy, so
 calls (and retries) spread over the replicas: a static list `host1:port,host2:port` becomes an
 `ipv4:` target (host names resolved once, here), and a `dns:///name:port` target (a Kubernetes
 headless Service) is re-resolved by gRPC itself. A worker at its concurrency limit answers
-RESOURCE_EXHAUSTED with a RetryInfo delay; the client waits that long and retries, a bounded
-number of times, as it does (backing off exponentially) on UNAVAILABLE. A RESOURCE_EXHAUSTED
-without a RetryInfo (a message over the size limit) is final: sending it again cannot help.
-Failures surface as fruitmap.errors with the server's ErrorInfo reason.
+RESOURCE_EXHAUSTED with a RetryInfo delay; the client retries that and UNAVAILABLE within one
+time budget per call, waiting at least the hinted delay plus a random share of an exponential
+back-off (fruitmap.rpc.retry), and gives up with UNAVAILABLE as soon as no worker has answered
+for `connect_window_s`. A RESOURCE_EXHAUSTED without a RetryInfo (a message over the size limit)
+is final: sending it again cannot help. Failures surface as fruitmap.errors with the server's
+ErrorInfo reason.
 """
 
 from __future__ import annotations
 
 import json
 import socket
-import time
 import uuid
 
 import grpc
@@ -22,6 +23,7 @@ import grpc
 from fruitmap import errors
 from fruitmap.completer.types import CompletionInput, CompletionResult
 from fruitmap.rpc.channel_client import ChannelClient
+from fruitmap.rpc.retry import RetryPolicy, RetryStats, call_with_retries
 from fruitmap.rpc.status import STATUS_BY_ERROR, error_info_from, retry_delay_s_from
 from fruitmap.v1 import completer_pb2, completer_pb2_grpc
 
@@ -84,8 +86,10 @@ class CompleterClient(ChannelClient):
     Args:
         targets: `HOST:PORT`, a comma-separated list or a list of them, or a `dns:` target.
         max_message_mib: send/receive limit (the server's default is 64 MiB too).
-        timeout_s: deadline of each attempt.
-        max_attempts: attempts per call on a busy worker or UNAVAILABLE (>= 1).
+        timeout_s: the time budget of one call, every retry included (its deadline).
+        connect_window_s: fail with UNAVAILABLE once no worker has answered for this long.
+        max_attempts: at most this many attempts per call (None: as many as the budget allows).
+        retry: the whole retry policy instead of `timeout_s` and `connect_window_s`.
     """
 
     def __init__(
@@ -93,36 +97,44 @@ class CompleterClient(ChannelClient):
         targets: str | list[str],
         max_message_mib: float = 64.0,
         timeout_s: float = 120.0,
-        max_attempts: int = 5,
+        max_attempts: int | None = None,
+        *,
+        connect_window_s: float = 10.0,
+        retry: RetryPolicy | None = None,
     ):
         super().__init__(
             channel_target(targets),
             max_message_mib=max_message_mib,
             options=[
                 ("grpc.service_config", _SERVICE_CONFIG),
-                ("grpc.enable_retries", 0),  # our own loop honours RetryInfo instead
+                # Our own loop honours RetryInfo, jitters and keeps one budget per call; gRPC's
+                # retry policy can do neither of the first two.
+                ("grpc.enable_retries", 0),
             ],
         )
-        self.timeout_s = timeout_s
-        self.max_attempts = max(1, int(max_attempts))
+        self.retry = retry or RetryPolicy(budget_s=timeout_s, connect_window_s=connect_window_s)
+        self.timeout_s = self.retry.budget_s
+        self.max_attempts = None if max_attempts is None else max(1, int(max_attempts))
+        self.retry_stats = RetryStats()
         self._stub = completer_pb2_grpc.CompleterServiceStub(self._channel)
 
     def _call(self, method, request):
-        delay_s = 0.1
-        for attempt in range(1, self.max_attempts + 1):
+        attempts = 0
+
+        def attempt(timeout_s: float):
+            nonlocal attempts
+            attempts += 1
             try:
-                return method(request, timeout=self.timeout_s, wait_for_ready=attempt > 1)
+                return method(request, timeout=timeout_s)
             except grpc.RpcError as rpc_error:
-                hinted_s = retry_delay_s_from(rpc_error)
-                busy = (
-                    rpc_error.code() == grpc.StatusCode.RESOURCE_EXHAUSTED and hinted_s is not None
-                )
-                unavailable = rpc_error.code() == grpc.StatusCode.UNAVAILABLE
-                if not (busy or unavailable) or attempt == self.max_attempts:
-                    raise domain_error(rpc_error) from None
-                time.sleep(min(hinted_s if hinted_s is not None else delay_s, 30.0))
-                delay_s = min(2.0 * delay_s, 5.0)
-        raise AssertionError("unreachable")
+                if self.max_attempts is not None and attempts >= self.max_attempts:
+                    raise _LastAttemptError(rpc_error) from None
+                raise
+
+        try:
+            return call_with_retries(attempt, self.retry, domain_error, self.retry_stats)
+        except _LastAttemptError as final:
+            raise domain_error(final.rpc_error) from None
 
     def complete_response(
         self, inp: CompletionInput, include_ply: bool = False, request_id: str | None = None
@@ -147,3 +159,11 @@ class CompleterClient(ChannelClient):
 
     def server_info(self) -> completer_pb2.GetServerInfoResponse:
         return self._call(self._stub.GetServerInfo, completer_pb2.GetServerInfoRequest())
+
+
+class _LastAttemptError(Exception):
+    """The last attempt `max_attempts` allows failed: not to be retried."""
+
+    def __init__(self, rpc_error: grpc.RpcError):
+        super().__init__(str(rpc_error))
+        self.rpc_error = rpc_error

@@ -9,12 +9,12 @@ from __future__ import annotations
 
 import logging
 import threading
-import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 
 import fruitmap
-from fruitmap.errors import CancelledError, DeadlineExceededError, ResourceExhaustedError
+from fruitmap.completer.worker_slots import WorkerSlots
+from fruitmap.errors import CancelledError, DeadlineExceededError
 from fruitmap.rpc.status import translate_errors
 from fruitmap.v1 import common_pb2, completer_pb2, completer_pb2_grpc
 
@@ -31,8 +31,7 @@ class CompleterServicer(completer_pb2_grpc.CompleterServiceServicer):
         self.max_concurrent = max_concurrent
         self.device = device
         self.torch_threads = torch_threads
-        self._active = 0
-        self._lock = threading.Lock()
+        self._slots = WorkerSlots(max_concurrent)
         # Every completion (and the whole warm-up) runs on these threads, never on gRPC's
         # handler threads or the main thread: after one torch parallel op on the main thread,
         # completions on another thread took twice as long (decision 020;
@@ -40,15 +39,10 @@ class CompleterServicer(completer_pb2_grpc.CompleterServiceServicer):
         self._completion_threads = ThreadPoolExecutor(
             max_workers=max_concurrent, thread_name_prefix="completion"
         )
-        self._started_at: dict[int, float] = {}  # slot token -> monotonic start time
-        self._next_token = 0
-        # Running estimate of one completion's duration, for the RetryInfo of a full worker.
-        self._typical_s = _INITIAL_TYPICAL_S
 
     @property
     def active_requests(self) -> int:
-        with self._lock:
-            return self._active
+        return self._slots.active
 
     @translate_errors
     def ListPriors(self, request, context):
@@ -83,7 +77,7 @@ class CompleterServicer(completer_pb2_grpc.CompleterServiceServicer):
         from fruitmap.completer.pipeline import complete
         from fruitmap.completer.request_codec import input_from_request, response_from_result
 
-        token = self._acquire_slot()
+        token = self._acquire_slot(request.request_id)
         completed = False
         try:
             stop_check = stop_check_for(context)
@@ -103,37 +97,13 @@ class CompleterServicer(completer_pb2_grpc.CompleterServiceServicer):
         kwargs.setdefault("device", self.device)
         return self._completion_threads.submit(complete_fn, *args, **kwargs).result()
 
-    def _acquire_slot(self) -> int:
-        """Takes a slot without waiting, or raises RESOURCE_EXHAUSTED with a retry estimate."""
-        with self._lock:
-            if self._active >= self.max_concurrent:
-                now = time.monotonic()
-                # The soonest a running completion should end, by the typical duration so far.
-                remaining = min(self._typical_s - (now - t) for t in self._started_at.values())
-                retry_after_s = min(max(remaining, _MIN_RETRY_S), _MAX_RETRY_S)
-                raise ResourceExhaustedError(
-                    f"worker busy: {self._active} of {self.max_concurrent} completions running; "
-                    f"retry in {retry_after_s:.2f} s or use another replica",
-                    retry_after_s=retry_after_s,
-                    reason="WORKER_BUSY",
-                    metadata={"active": self._active, "max_concurrent": self.max_concurrent},
-                )
-            self._active += 1
-            self._next_token += 1
-            self._started_at[self._next_token] = time.monotonic()
-            return self._next_token
+    def _acquire_slot(self, request_id: str = "") -> int:
+        """Takes a slot without waiting, or raises WORKER_BUSY with a retry hint that counts
+        the callers already waiting (worker_slots.py)."""
+        return self._slots.acquire(request_id)
 
     def _release_slot(self, token: int, completed: bool = False) -> None:
-        with self._lock:
-            duration_s = time.monotonic() - self._started_at.pop(token)
-            self._active -= 1
-            if completed:  # rejected or stopped requests say nothing about a fit's duration
-                self._typical_s += _TYPICAL_RATE * (duration_s - self._typical_s)
-
-
-_INITIAL_TYPICAL_S = 1.0
-_TYPICAL_RATE = 0.2  # exponential moving average weight of the newest duration
-_MIN_RETRY_S, _MAX_RETRY_S = 0.05, 30.0
+        self._slots.release(token, completed)
 
 
 def stop_check_for(context) -> Callable[[], None]:
