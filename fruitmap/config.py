@@ -27,6 +27,9 @@ class ServerSettings(BaseSettings):
     max_message_mib: float = Field(64.0, gt=0, description="max gRPC message size, both ways")
     max_workers: int = Field(8, ge=1, description="gRPC handler threads")
     grace_s: float = Field(10.0, ge=0, description="grace period for in-flight calls on stop")
+    # Long enough for a readiness probe (Kubernetes: every few seconds) to see NOT_SERVING and
+    # for the load balancer to stop sending before the server stops taking calls.
+    drain_s: float = Field(5.0, ge=0, le=600, description="NOT_SERVING this long before stopping")
     log_level: str = Field("INFO", description="DEBUG, INFO, WARNING or ERROR")
 
 

@@ -13,6 +13,11 @@ def _add_common(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--max-message-mib", type=float, help="max message size (default 64)")
     parser.add_argument("--max-workers", type=int, help="gRPC handler threads")
     parser.add_argument("--grace-s", type=float, help="grace period on shutdown (default 10)")
+    parser.add_argument(
+        "--drain-s",
+        type=float,
+        help="on SIGTERM, health says NOT_SERVING this long before the server stops (default 5)",
+    )
 
 
 def register(subparsers) -> None:
@@ -60,7 +65,7 @@ def register(subparsers) -> None:
     mapper.set_defaults(func=_run_mapper)
 
 
-_COMMON = ("host", "port", "max_message_mib", "max_workers", "grace_s")
+_COMMON = ("host", "port", "max_message_mib", "max_workers", "grace_s", "drain_s")
 
 
 def _flags(args, names) -> dict:

@@ -57,7 +57,10 @@ class LocalServer:
 
     def start(self, *, wait: bool = True) -> LocalServer:
         command = [sys.executable, "-m", "fruitmap.cli.main", "serve", self.service]
-        command += ["--host", "127.0.0.1", "--port", str(self.port), *self.args]
+        command += ["--host", "127.0.0.1", "--port", str(self.port)]
+        if "--drain-s" not in self.args:
+            command += ["--drain-s", "0"]  # local servers stop at once unless asked to drain
+        command += self.args
         with open(self._log, "a") as log:
             self._process = subprocess.Popen(
                 command, stdout=log, stderr=subprocess.STDOUT, env=self.env

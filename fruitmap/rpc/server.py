@@ -2,8 +2,10 @@
 
 Both services use this: a servicer is added by a callback, the standard grpc.health.v1 service
 says NOT_SERVING until the service declares itself ready (priors loaded, checkpoints read), and
-SIGTERM / SIGINT flip health to NOT_SERVING before stopping with a grace period, so a load
-balancer drains the replica before its in-flight calls are cut.
+SIGTERM / SIGINT flip health to NOT_SERVING, keep serving for `drain_s` (so that a probe polling
+Check sees NOT_SERVING and a load balancer takes the replica out while it still answers), and
+then stop with a grace period for the calls in flight. Requests that are not valid protobuf are
+INVALID_ARGUMENT (fruitmap.rpc.undecodable).
 """
 
 from __future__ import annotations
@@ -11,6 +13,7 @@ from __future__ import annotations
 import logging
 import signal
 import threading
+import time
 from collections.abc import Callable, Iterable
 from concurrent import futures
 from dataclasses import dataclass
@@ -18,6 +21,8 @@ from dataclasses import dataclass
 import grpc
 from grpc_health.v1 import health, health_pb2, health_pb2_grpc
 from grpc_reflection.v1alpha import reflection
+
+from fruitmap.rpc.undecodable import UndecodableRequestInterceptor
 
 _log = logging.getLogger(__name__)
 
@@ -33,6 +38,8 @@ class ServerOptions:
     max_message_bytes: int = 64 * MiB
     max_workers: int = 8
     grace_s: float = 10.0
+    # NOT_SERVING this long before the server stops taking calls (0: stop at once).
+    drain_s: float = 0.0
 
 
 class FruitmapServer:
@@ -48,6 +55,7 @@ class FruitmapServer:
         self.service_names = list(service_names)
         self._server = grpc.server(
             futures.ThreadPoolExecutor(max_workers=options.max_workers),
+            interceptors=[UndecodableRequestInterceptor()],
             options=[
                 ("grpc.max_receive_message_length", options.max_message_bytes),
                 ("grpc.max_send_message_length", options.max_message_bytes),
@@ -95,13 +103,19 @@ class FruitmapServer:
         if after is not None:
             self._after_stop.append(after)
 
-    def stop(self, grace_s: float | None = None) -> None:
-        """NOT_SERVING first, then stop accepting calls and wait up to grace_s for running ones."""
+    def stop(self, grace_s: float | None = None, drain_s: float = 0.0) -> None:
+        """NOT_SERVING first; calls still served for drain_s (a signal drains for the
+        configured `drain_s`); then streams that would hold the grace period (watches) are
+        ended, no call is accepted, and running ones get grace_s."""
         if self._stopped.is_set():
             return
         self._stopped.set()
         grace = self.options.grace_s if grace_s is None else grace_s
+        drain = drain_s
         self.health.enter_graceful_shutdown()
+        if drain > 0:
+            _log.info("health: NOT_SERVING; draining for %.1f s", drain)
+            time.sleep(drain)
         for callback in self._before_stop:
             callback()
         _log.info("shutting down (grace %.1f s)", grace)
@@ -125,4 +139,4 @@ class FruitmapServer:
             signal.signal(signum, handle)
         while not received.wait(0.5):
             pass
-        self.stop()
+        self.stop(drain_s=self.options.drain_s)

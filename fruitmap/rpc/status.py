@@ -10,6 +10,8 @@ from __future__ import annotations
 import functools
 import inspect
 import logging
+import threading
+import time
 
 import grpc
 from google.protobuf import duration_pb2
@@ -21,6 +23,22 @@ from fruitmap import errors
 ERROR_DOMAIN = "fruitmap.v1"
 
 _log = logging.getLogger(__name__)
+
+# Bounds on what a status echoes of a request: gRPC fails a call whose trailers pass 16 KiB
+# (without our ErrorInfo), and a log line per request must stay short.
+MAX_MESSAGE_CHARS = 500
+MAX_METADATA_CHARS = 200
+MAX_METADATA_ENTRIES = 16
+MAX_LOG_CHARS = 200
+
+
+def clip(text: str, limit: int) -> str:
+    """`text` cut to `limit` characters, saying how much was cut."""
+    text = str(text)
+    if len(text) <= limit:
+        return text
+    return f"{text[:limit]}... ({len(text) - limit} more characters)"
+
 
 # Most specific first: isinstance() picks the first match.
 STATUS_BY_ERROR: list[tuple[type[errors.FruitmapError], grpc.StatusCode]] = [
@@ -47,10 +65,15 @@ def status_code_for(error: errors.FruitmapError) -> grpc.StatusCode:
 def to_rpc_status(error: errors.FruitmapError) -> grpc.Status:
     """A grpc.Status with the code, message and google.rpc details of `error`."""
     code = status_code_for(error)
+    metadata = {
+        clip(key, 64): clip(value, MAX_METADATA_CHARS)
+        for key, value in list(error.metadata.items())[:MAX_METADATA_ENTRIES]
+    }
     info = error_details_pb2.ErrorInfo(
-        reason=error.reason, domain=ERROR_DOMAIN, metadata=error.metadata
+        reason=clip(error.reason, 64), domain=ERROR_DOMAIN, metadata=metadata
     )
-    status = status_pb2.Status(code=getattr(code_pb2, code.name), message=error.message)
+    message = clip(error.message, MAX_MESSAGE_CHARS)
+    status = status_pb2.Status(code=getattr(code_pb2, code.name), message=message)
     status.details.add().Pack(info)
     retry_after_s = getattr(error, "retry_after_s", None)
     if retry_after_s is not None:
@@ -86,12 +109,40 @@ def _abort(context: grpc.ServicerContext, error: Exception, method: str):
     if context.code() not in (None, grpc.StatusCode.OK):
         raise error  # the servicer already aborted with its own status: keep it
     if isinstance(error, errors.FruitmapError):
-        _log.info("%s: %s [%s]", method, error.message, error.reason)
+        _rejections.log(method, error)
         context.abort_with_status(to_rpc_status(error))
     _log.exception("%s: unexpected error", method)
     context.abort_with_status(
         to_rpc_status(errors.FruitmapError(f"internal error: {error}", reason="INTERNAL"))
     )
+
+
+class _RejectionLog:
+    """One short INFO line per rejected request, at most `per_s` a second; the lines dropped
+    are counted in the next one that is written (a flood of bad requests cannot fill a disk)."""
+
+    def __init__(self, per_s: float = 10.0):
+        self.per_s = per_s
+        self._lock = threading.Lock()
+        self._window_start = time.monotonic()
+        self._written = 0
+        self._dropped = 0
+
+    def log(self, method: str, error: errors.FruitmapError) -> None:
+        with self._lock:
+            now = time.monotonic()
+            if now - self._window_start >= 1.0:
+                self._window_start, self._written = now, 0
+            if self._written >= self.per_s:
+                self._dropped += 1
+                return
+            self._written += 1
+            dropped, self._dropped = self._dropped, 0
+        more = f" ({dropped} similar lines dropped)" if dropped else ""
+        _log.info("%s: %s [%s]%s", method, clip(error.message, MAX_LOG_CHARS), error.reason, more)
+
+
+_rejections = _RejectionLog()
 
 
 def translate_errors(method):

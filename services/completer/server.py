@@ -29,6 +29,7 @@ def build_completer_server(
         max_message_bytes=int(settings.max_message_mib * MiB),
         max_workers=max(settings.max_workers, settings.max_concurrent_requests + 2),
         grace_s=settings.grace_s,
+        drain_s=settings.drain_s,
     )
     servicer_box = {}
 

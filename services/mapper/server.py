@@ -34,6 +34,7 @@ def build_mapper_server(
         max_message_bytes=int(settings.max_message_mib * MiB),
         max_workers=settings.max_workers,
         grace_s=settings.grace_s,
+        drain_s=settings.drain_s,
     )
     registry = SessionRegistry(
         RegistrySettings(
