@@ -102,8 +102,12 @@ class CompleterClient(ChannelClient):
         connect_window_s: float = 10.0,
         retry: RetryPolicy | None = None,
     ):
+        target = channel_target(targets)
+        # The workers a round-robin list spreads calls over (a dns: target: unknown, 1), sent
+        # with each call so that a busy worker's hint shares the queue among them.
+        self.replicas = len(target.split(",")) if target.startswith("ipv4:") else 1
         super().__init__(
-            channel_target(targets),
+            target,
             max_message_mib=max_message_mib,
             options=[
                 ("grpc.service_config", _SERVICE_CONFIG),
@@ -120,12 +124,13 @@ class CompleterClient(ChannelClient):
 
     def _call(self, method, request):
         attempts = 0
+        replicas = (("fruitmap-replicas", str(self.replicas)),)
 
         def attempt(timeout_s: float):
             nonlocal attempts
             attempts += 1
             try:
-                return method(request, timeout=timeout_s)
+                return method(request, timeout=timeout_s, metadata=replicas)
             except grpc.RpcError as rpc_error:
                 if self.max_attempts is not None and attempts >= self.max_attempts:
                     raise _LastAttemptError(rpc_error) from None

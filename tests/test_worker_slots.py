@@ -83,3 +83,19 @@ def test_only_completed_requests_teach_the_typical_duration():
     clock.now += 1.0
     slots.release(token, completed=True)
     assert 1.0 < slots.typical_s < 2.0  # later ones move an average
+
+
+def test_callers_of_several_replicas_share_the_queue_among_them():
+    clock = _Clock()
+    one, two = WorkerSlots(1, clock=clock), WorkerSlots(1, clock=clock)
+    for slots in (one, two):
+        slots.typical_s = 0.4
+        slots.acquire("running")
+    alone = [_hint(one, f"caller-{i}") for i in range(4)]
+    shared = []
+    for i in range(4):
+        with pytest.raises(ResourceExhaustedError) as caught:
+            two.acquire(f"caller-{i}", replicas=2)
+        shared.append(caught.value.retry_after_s)
+    assert alone == pytest.approx([0.4, 0.8, 1.2, 1.6])
+    assert shared == pytest.approx([0.4, 0.6, 0.8, 1.0])  # the others ahead served by two

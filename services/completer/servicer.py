@@ -77,7 +77,7 @@ class CompleterServicer(completer_pb2_grpc.CompleterServiceServicer):
         from fruitmap.completer.pipeline import complete
         from fruitmap.completer.request_codec import input_from_request, response_from_result
 
-        token = self._acquire_slot(request.request_id)
+        token = self._acquire_slot(request.request_id, _replicas(context))
         completed = False
         try:
             stop_check = stop_check_for(context)
@@ -97,13 +97,27 @@ class CompleterServicer(completer_pb2_grpc.CompleterServiceServicer):
         kwargs.setdefault("device", self.device)
         return self._completion_threads.submit(complete_fn, *args, **kwargs).result()
 
-    def _acquire_slot(self, request_id: str = "") -> int:
+    def _acquire_slot(self, request_id: str = "", replicas: int = 1) -> int:
         """Takes a slot without waiting, or raises WORKER_BUSY with a retry hint that counts
         the callers already waiting (worker_slots.py)."""
-        return self._slots.acquire(request_id)
+        return self._slots.acquire(request_id, replicas)
 
     def _release_slot(self, token: int, completed: bool = False) -> None:
         self._slots.release(token, completed)
+
+
+REPLICAS_METADATA = "fruitmap-replicas"
+
+
+def _replicas(context) -> int:
+    """The number of workers the caller balances over (request metadata; 1 when absent)."""
+    for key, value in context.invocation_metadata() or ():
+        if key == REPLICAS_METADATA:
+            try:
+                return min(max(int(value), 1), 1000)
+            except ValueError:
+                return 1
+    return 1
 
 
 def stop_check_for(context) -> Callable[[], None]:

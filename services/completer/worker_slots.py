@@ -6,6 +6,8 @@ retry: the soonest a running completion should end, plus one typical completion 
 `max_concurrent` for every caller refused before this one that is still waiting. Callers are
 recognised by their request id across retries, so a waiting queue forms in the order callers
 were first refused and the hints space them out instead of sending them all back together. A
+client that balances over several workers says how many (request metadata `fruitmap-replicas`):
+each of them queues the same callers, so the wait for the ones ahead is divided among them. A
 caller that stops retrying leaves the queue after a while (`forget_after_s` past its hint).
 """
 
@@ -59,8 +61,10 @@ class WorkerSlots:
             self._forget(self._clock())
             return len(self._waiting)
 
-    def acquire(self, request_id: str = "") -> int:
-        """A slot token, without waiting; raises WORKER_BUSY with a retry hint when full."""
+    def acquire(self, request_id: str = "", replicas: int = 1) -> int:
+        """A slot token, without waiting; raises WORKER_BUSY with a retry hint when full.
+        `replicas`: how many workers the caller spreads its retries over (its client says so);
+        the queue ahead of it is served by all of them, so it waits 1 / replicas as long."""
         with self._lock:
             now = self._clock()
             self._forget(now)
@@ -69,7 +73,7 @@ class WorkerSlots:
                 self._next_token += 1
                 self._started_at[self._next_token] = now
                 return self._next_token
-            retry_after_s = self._hint(now, request_id)
+            retry_after_s = self._hint(now, request_id, max(1, replicas))
             if request_id:
                 self._waiting[request_id] = now + retry_after_s + self.forget_after_s
             raise ResourceExhaustedError(
@@ -96,11 +100,13 @@ class WorkerSlots:
                 self.typical_s += TYPICAL_RATE * (duration_s - self.typical_s)
             self._completed += 1
 
-    def _hint(self, now: float, request_id: str) -> float:
+    def _hint(self, now: float, request_id: str, replicas: int) -> float:
         soonest = min(self.typical_s - (now - t) for t in self._started_at.values())
         ahead = list(self._waiting).index(request_id) if request_id in self._waiting else None
         ahead = len(self._waiting) if ahead is None else ahead
-        queued_s = ahead * self.typical_s / self.max_concurrent
+        # Every worker sees every waiting caller of a round-robin client, so the callers ahead
+        # are shared between the `replicas` workers.
+        queued_s = ahead * self.typical_s / (self.max_concurrent * replicas)
         return min(max(soonest, MIN_RETRY_S) + queued_s, MAX_RETRY_S)
 
     def _forget(self, now: float) -> None:
