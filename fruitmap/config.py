@@ -45,6 +45,11 @@ class CompleterSettings(ServerSettings):
     # Cores used = max_concurrent_requests x torch_threads: 2 x 1 fits a 2-core worker (torch
     # thread pools on an oversubscribed machine were measured up to 20x slower).
     torch_threads: int = Field(1, ge=1, description="torch intra-op threads per completion")
+    # In-range parameters can still ask for minutes of work (64 rotation hypotheses and 64
+    # restarts of a 28 KB request took 82 s): past this a request ends and frees its slot.
+    max_request_s: float = Field(
+        60.0, gt=0, le=3600, description="wall time one completion may use (work budget)"
+    )
     prior_files: list[str] = Field(
         default_factory=list, description="extra prior files to serve beside the shipped ones"
     )

@@ -475,6 +475,25 @@ def test_deadline_stops_the_completion(served, slow_decoder):
     _assert_serving(served)
 
 
+def test_a_request_past_the_work_budget_ends_and_frees_its_slot(served, slow_decoder):
+    """In-range parameters can ask for minutes of work; the operator's budget ends it."""
+    _, servicer, stub, _ = served
+    slow_decoder.slow.set()
+    servicer.max_request_s = 0.5
+    try:
+        with pytest.raises(grpc.RpcError) as caught:
+            stub.Complete(_request(max_iterations=200), timeout=60)
+        assert caught.value.code() == grpc.StatusCode.RESOURCE_EXHAUSTED
+        assert error_info_from(caught.value).reason == "WORK_BUDGET_EXCEEDED"
+        assert retry_delay_s_from(caught.value) is None  # final: the same work would not fit
+        assert servicer.active_requests == 0
+    finally:
+        servicer.max_request_s = None
+        slow_decoder.slow.clear()
+    stub.Complete(_request(), timeout=60)
+    _assert_serving(served)
+
+
 def test_cancellation_frees_the_worker(served, slow_decoder):
     _, servicer, stub, _ = served
     slow_decoder.slow.set()

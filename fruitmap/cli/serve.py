@@ -32,6 +32,12 @@ def register(subparsers) -> None:
         dest="max_concurrent_requests",
         help="completions at once (default 2); more get RESOURCE_EXHAUSTED",
     )
+    completer.add_argument(
+        "--max-request-s",
+        type=float,
+        help="wall time one completion may use (default 60); beyond: RESOURCE_EXHAUSTED "
+        "WORK_BUDGET_EXCEEDED",
+    )
     completer.add_argument("--device", help="torch device: cpu (default) or cuda")
     completer.add_argument(
         "--torch-threads", type=int, help="torch threads per completion (default 1)"
@@ -76,7 +82,8 @@ def _run_completer(args) -> int:
     from fruitmap.completer.server import serve
     from fruitmap.config import CompleterSettings, load_settings
 
-    flags = _flags(args, ("max_concurrent_requests", "device", "torch_threads", "prior_files"))
+    names = ("max_concurrent_requests", "max_request_s", "device", "torch_threads", "prior_files")
+    flags = _flags(args, names)
     settings = load_settings(CompleterSettings, args.config, **flags)
     logging.getLogger().setLevel(settings.log_level if args.log_level == "INFO" else args.log_level)
     serve(settings)

@@ -39,6 +39,7 @@ def build_completer_server(
             max_concurrent=settings.max_concurrent_requests,
             device=settings.device,
             torch_threads=settings.torch_threads,
+            max_request_s=settings.max_request_s,
         )
         servicer_box["servicer"] = servicer
         completer_pb2_grpc.add_CompleterServiceServicer_to_server(servicer, server)

@@ -9,12 +9,13 @@ from __future__ import annotations
 
 import logging
 import threading
+import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 
 import fruitmap
 from fruitmap.completer.worker_slots import WorkerSlots
-from fruitmap.errors import CancelledError, DeadlineExceededError
+from fruitmap.errors import CancelledError, DeadlineExceededError, ResourceExhaustedError
 from fruitmap.rpc.status import translate_errors
 from fruitmap.v1 import common_pb2, completer_pb2, completer_pb2_grpc
 
@@ -25,12 +26,19 @@ class CompleterServicer(completer_pb2_grpc.CompleterServiceServicer):
     """Serves completions with the priors in `prior_store`, at most `max_concurrent` at once."""
 
     def __init__(
-        self, prior_store, *, max_concurrent: int = 2, device: str = "cpu", torch_threads: int = 2
+        self,
+        prior_store,
+        *,
+        max_concurrent: int = 2,
+        device: str = "cpu",
+        torch_threads: int = 2,
+        max_request_s: float | None = None,
     ):
         self.prior_store = prior_store
         self.max_concurrent = max_concurrent
         self.device = device
         self.torch_threads = torch_threads
+        self.max_request_s = max_request_s
         self._slots = WorkerSlots(max_concurrent)
         # Every completion (and the whole warm-up) runs on these threads, never on gRPC's
         # handler threads or the main thread: after one torch parallel op on the main thread,
@@ -80,7 +88,7 @@ class CompleterServicer(completer_pb2_grpc.CompleterServiceServicer):
         token = self._acquire_slot(request.request_id, _replicas(context))
         completed = False
         try:
-            stop_check = stop_check_for(context)
+            stop_check = stop_check_for(context, self.max_request_s)
             inp = input_from_request(request)
             prior = self.prior_store.get(inp.species)
             stop_check()  # the deadline may have passed while the request was decoded
@@ -120,8 +128,9 @@ def _replicas(context) -> int:
     return 1
 
 
-def stop_check_for(context) -> Callable[[], None]:
-    """A StopCheck for the LM loop: raises once the call is cancelled or past its deadline.
+def stop_check_for(context, budget_s: float | None = None) -> Callable[[], None]:
+    """A StopCheck for the LM loop: raises once the call is cancelled, past its deadline, or
+    past the worker's work budget `budget_s` (from the call's start).
 
     Cancellation is cooperative (gRPC examples): the RPC's termination callback sets an event
     that the loop polls between iterations; the deadline is read from `time_remaining()`.
@@ -129,6 +138,7 @@ def stop_check_for(context) -> Callable[[], None]:
     terminated = threading.Event()
     if not context.add_callback(terminated.set):
         terminated.set()  # the call had already ended
+    started = time.monotonic()
 
     def stop_check() -> None:
         remaining_s = context.time_remaining()
@@ -136,5 +146,14 @@ def stop_check_for(context) -> Callable[[], None]:
             raise DeadlineExceededError("the call's deadline passed during the completion")
         if terminated.is_set() or not context.is_active():
             raise CancelledError("the client cancelled the call")
+        if budget_s is not None and time.monotonic() - started > budget_s:
+            # No RetryInfo: the same request would exceed the budget again.
+            raise ResourceExhaustedError(
+                f"the completion used the worker's work budget of {budget_s:g} s; ask for "
+                "less work (rotation_hypotheses, restart_rotations, max_iterations) or "
+                "use a worker with a larger --max-request-s",
+                reason="WORK_BUDGET_EXCEEDED",
+                metadata={"max_request_s": f"{budget_s:g}"},
+            )
 
     return stop_check

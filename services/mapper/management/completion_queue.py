@@ -36,6 +36,8 @@ MAX_TRANSPORT_RETRIES = 10
 
 
 def is_transient(error: FruitmapError, attempt: int) -> bool:
+    if isinstance(error, ResourceExhaustedError) and error.retry_after_s is None:
+        return False  # over a limit (message size, work budget): the same request fails again
     if isinstance(error, TRANSIENT_ERRORS):
         return True
     return error.metadata.get("error_info") == "absent" and attempt <= MAX_TRANSPORT_RETRIES
