@@ -22,4 +22,5 @@ ENV PYTHONUNBUFFERED=1
 EXPOSE 50051 50052
 # Kubernetes sends SIGTERM: the server turns NOT_SERVING, then stops within its grace period.
 ENTRYPOINT ["fruitmap"]
-CMD ["serve", "completer", "--port", "50051"]
+# A container serves its network: bind all interfaces (the default is loopback only).
+CMD ["serve", "completer", "--host", "0.0.0.0", "--port", "50051"]

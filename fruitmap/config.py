@@ -22,7 +22,9 @@ class ServerSettings(BaseSettings):
 
     section: ClassVar[str] = ""
 
-    host: str = Field("[::]", description="address to bind")
+    # Loopback unless asked: a server reachable from the network must be exposed on purpose
+    # (`--host 0.0.0.0`, as the container image does); the API has no authentication yet.
+    host: str = Field("127.0.0.1", description="address to bind")
     port: int = Field(50051, ge=0, le=65535, description="port to bind; 0 picks a free one")
     max_message_mib: float = Field(64.0, gt=0, description="max gRPC message size, both ways")
     max_workers: int = Field(8, ge=1, description="gRPC handler threads")

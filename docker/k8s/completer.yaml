@@ -16,7 +16,7 @@ spec:
       containers:
         - name: completer
           image: fruitmap:0.1.0
-          args: ["serve", "completer", "--port", "50051"]
+          args: ["serve", "completer", "--host", "0.0.0.0", "--port", "50051"]
           env:
             - {name: FRUITMAP_COMPLETER_MAX_CONCURRENT_REQUESTS, value: "2"}
             - {name: FRUITMAP_COMPLETER_TORCH_THREADS, value: "1"}

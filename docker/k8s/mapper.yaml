@@ -16,9 +16,9 @@ spec:
       containers:
         - name: mapper
           image: fruitmap:0.1.0
-          args: ["serve", "mapper", "--port", "50052",
+          args: ["serve", "mapper", "--host", "0.0.0.0", "--port", "50052",
                  "--completer", "dns:///fruitmap-completer:50051",
-                 "--checkpoint-dir", "/var/lib/fruitmap"]
+                 "--data-dir", "/var/lib/fruitmap"]
           ports: [{containerPort: 50052, name: grpc}]
           readinessProbe:
             grpc: {port: 50052}

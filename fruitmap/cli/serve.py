@@ -8,7 +8,11 @@ import logging
 
 def _add_common(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--config", help="YAML config file (section `completer:` / `mapper:`)")
-    parser.add_argument("--host", help="address to bind (default [::])")
+    parser.add_argument(
+        "--host",
+        help="address to bind (default 127.0.0.1, this machine only; 0.0.0.0 or [::] to serve "
+        "the network)",
+    )
     parser.add_argument("--port", type=int, help="port to bind; 0 picks a free one")
     parser.add_argument("--max-message-mib", type=float, help="max message size (default 64)")
     parser.add_argument("--max-workers", type=int, help="gRPC handler threads")

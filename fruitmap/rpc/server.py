@@ -33,7 +33,7 @@ MiB = 1024 * 1024
 class ServerOptions:
     """Transport settings common to both servers."""
 
-    host: str = "[::]"
+    host: str = "127.0.0.1"
     port: int = 0
     max_message_bytes: int = 64 * MiB
     max_workers: int = 8
