@@ -116,30 +116,20 @@ class CompleterClient(ChannelClient):
                 ("grpc.enable_retries", 0),
             ],
         )
-        self.retry = retry or RetryPolicy(budget_s=timeout_s, connect_window_s=connect_window_s)
+        self.retry = retry or RetryPolicy(
+            budget_s=timeout_s, connect_window_s=connect_window_s, max_attempts=max_attempts
+        )
         self.timeout_s = self.retry.budget_s
-        self.max_attempts = None if max_attempts is None else max(1, int(max_attempts))
         self.retry_stats = RetryStats()
         self._stub = completer_pb2_grpc.CompleterServiceStub(self._channel)
 
     def _call(self, method, request):
-        attempts = 0
         replicas = (("fruitmap-replicas", str(self.replicas)),)
 
         def attempt(timeout_s: float):
-            nonlocal attempts
-            attempts += 1
-            try:
-                return method(request, timeout=timeout_s, metadata=replicas)
-            except grpc.RpcError as rpc_error:
-                if self.max_attempts is not None and attempts >= self.max_attempts:
-                    raise _LastAttemptError(rpc_error) from None
-                raise
+            return method(request, timeout=timeout_s, metadata=replicas)
 
-        try:
-            return call_with_retries(attempt, self.retry, domain_error, self.retry_stats)
-        except _LastAttemptError as final:
-            raise domain_error(final.rpc_error) from None
+        return call_with_retries(attempt, self.retry, domain_error, self.retry_stats)
 
     def complete_response(
         self, inp: CompletionInput, include_ply: bool = False, request_id: str | None = None
@@ -164,11 +154,3 @@ class CompleterClient(ChannelClient):
 
     def server_info(self) -> completer_pb2.GetServerInfoResponse:
         return self._call(self._stub.GetServerInfo, completer_pb2.GetServerInfoRequest())
-
-
-class _LastAttemptError(Exception):
-    """The last attempt `max_attempts` allows failed: not to be retried."""
-
-    def __init__(self, rpc_error: grpc.RpcError):
-        super().__init__(str(rpc_error))
-        self.rpc_error = rpc_error

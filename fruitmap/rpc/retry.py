@@ -13,6 +13,7 @@ waiting out its deadline.
 from __future__ import annotations
 
 import random
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -30,12 +31,14 @@ class RetryPolicy:
     budget_s: total time of one call, all attempts and waits included (its deadline).
     connect_window_s: UNAVAILABLE this long, with no answer from any worker, ends the call.
     base_s, cap_s: the back-off's first and largest bound.
+    max_attempts: at most this many attempts (None: as many as the budget allows).
     """
 
     budget_s: float = 120.0
     connect_window_s: float = 10.0
     base_s: float = 0.1
     cap_s: float = 5.0
+    max_attempts: int | None = None
     rng: random.Random = field(default_factory=random.Random, compare=False, repr=False)
 
     def __post_init__(self):
@@ -46,6 +49,10 @@ class RetryPolicy:
         if not (0 < self.base_s <= self.cap_s):
             raise errors.InvalidArgumentError(
                 "retry back-off needs 0 < base_s <= cap_s", reason="BAD_RETRY_POLICY"
+            )
+        if self.max_attempts is not None and self.max_attempts < 1:
+            raise errors.InvalidArgumentError(
+                "max_attempts must be >= 1 (or None)", reason="BAD_RETRY_POLICY"
             )
 
     def wait_s(self, retry: int, hint_s: float | None) -> float:
@@ -60,11 +67,17 @@ class RetryPolicy:
 
 @dataclass
 class RetryStats:
-    """What the retries of one client did (for logs and drills)."""
+    """What the retries of one client did (for logs and drills); its threads share it."""
 
     calls: int = 0
     retries_busy: int = 0
     retries_unavailable: int = 0
+    _lock: threading.Lock = field(default_factory=threading.Lock, repr=False, compare=False)
+
+    def count(self, what: str) -> None:
+        """Adds one to `calls`, `retries_busy` or `retries_unavailable`."""
+        with self._lock:
+            setattr(self, what, getattr(self, what) + 1)
 
 
 def call_with_retries(
@@ -83,7 +96,7 @@ def call_with_retries(
     unreachable_since: float | None = None
     retry = 0
     if stats is not None:
-        stats.calls += 1
+        stats.count("calls")
     while True:
         try:
             return attempt(max(deadline - clock(), 0.001))
@@ -101,6 +114,8 @@ def call_with_retries(
                 kind = "unavailable"
             else:
                 raise to_error(rpc_error) from None
+            if policy.max_attempts is not None and retry + 1 >= policy.max_attempts:
+                raise to_error(rpc_error) from None
             wait_s = policy.wait_s(retry, hint_s)
             if now + wait_s >= deadline:
                 raise to_error(rpc_error) from None  # no attempt would fit in the budget
@@ -108,10 +123,7 @@ def call_with_retries(
                 # Do not sleep past the connect window: the next attempt decides it.
                 wait_s = min(wait_s, max(unreachable_since + policy.connect_window_s - now, 0.0))
             if stats is not None:
-                if kind == "busy":
-                    stats.retries_busy += 1
-                else:
-                    stats.retries_unavailable += 1
+                stats.count(f"retries_{kind}")
             sleep(wait_s)
             retry += 1
 
