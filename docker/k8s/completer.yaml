@@ -11,17 +11,20 @@ spec:
   template:
     metadata:
       labels: {app: fruitmap-completer}
+      # Prometheus' conventional pod annotations (docs/operations.md, "Metrics and logs").
+      annotations: {prometheus.io/scrape: "true", prometheus.io/port: "9101"}
     spec:
       terminationGracePeriodSeconds: 30
       containers:
         - name: completer
           image: fruitmap:0.1.0
-          args: ["serve", "completer", "--host", "0.0.0.0", "--port", "50051"]
+          args: ["serve", "completer", "--host", "0.0.0.0", "--port", "50051",
+                 "--metrics-port", "9101", "--log-format", "json"]
           env:
             - {name: FRUITMAP_COMPLETER_MAX_CONCURRENT_REQUESTS, value: "2"}
             - {name: FRUITMAP_COMPLETER_TORCH_THREADS, value: "1"}
             - {name: FRUITMAP_COMPLETER_GRACE_S, value: "20"}
-          ports: [{containerPort: 50051, name: grpc}]
+          ports: [{containerPort: 50051, name: grpc}, {containerPort: 9101, name: metrics}]
           resources:
             requests: {cpu: "2", memory: 2Gi}
             limits: {cpu: "2", memory: 4Gi}

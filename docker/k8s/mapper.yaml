@@ -11,6 +11,7 @@ spec:
   template:
     metadata:
       labels: {app: fruitmap-mapper}
+      annotations: {prometheus.io/scrape: "true", prometheus.io/port: "9102"}
     spec:
       terminationGracePeriodSeconds: 60
       containers:
@@ -18,8 +19,9 @@ spec:
           image: fruitmap:0.1.0
           args: ["serve", "mapper", "--host", "0.0.0.0", "--port", "50052",
                  "--completer", "dns:///fruitmap-completer:50051",
-                 "--data-dir", "/var/lib/fruitmap"]
-          ports: [{containerPort: 50052, name: grpc}]
+                 "--data-dir", "/var/lib/fruitmap",
+                 "--metrics-port", "9102", "--log-format", "json"]
+          ports: [{containerPort: 50052, name: grpc}, {containerPort: 9102, name: metrics}]
           readinessProbe:
             grpc: {port: 50052}
           volumeMounts:
