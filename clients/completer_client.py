@@ -22,7 +22,9 @@ import grpc
 
 from fruitmap import errors
 from fruitmap.completer.types import CompletionInput, CompletionResult
+from fruitmap.rpc import request_id as request_ids
 from fruitmap.rpc.channel_client import ChannelClient
+from fruitmap.rpc.client_security import ClientSecurity
 from fruitmap.rpc.retry import RetryPolicy, RetryStats, call_with_retries
 from fruitmap.rpc.status import STATUS_BY_ERROR, error_info_from, retry_delay_s_from
 from fruitmap.v1 import completer_pb2, completer_pb2_grpc
@@ -90,6 +92,7 @@ class CompleterClient(ChannelClient):
         connect_window_s: fail with UNAVAILABLE once no worker has answered for this long.
         max_attempts: at most this many attempts per call (None: as many as the budget allows).
         retry: the whole retry policy instead of `timeout_s` and `connect_window_s`.
+        security: TLS and bearer token (fruitmap.rpc.client_security; default plaintext).
     """
 
     def __init__(
@@ -101,6 +104,7 @@ class CompleterClient(ChannelClient):
         *,
         connect_window_s: float = 10.0,
         retry: RetryPolicy | None = None,
+        security: ClientSecurity | None = None,
     ):
         target = channel_target(targets)
         # The workers a round-robin list spreads calls over (a dns: target: unknown, 1), sent
@@ -115,6 +119,7 @@ class CompleterClient(ChannelClient):
                 # retry policy can do neither of the first two.
                 ("grpc.enable_retries", 0),
             ],
+            security=security,
         )
         self.retry = retry or RetryPolicy(
             budget_s=timeout_s, connect_window_s=connect_window_s, max_attempts=max_attempts
@@ -123,11 +128,16 @@ class CompleterClient(ChannelClient):
         self.retry_stats = RetryStats()
         self._stub = completer_pb2_grpc.CompleterServiceStub(self._channel)
 
-    def _call(self, method, request):
-        replicas = (("fruitmap-replicas", str(self.replicas)),)
+    def _call(self, method, request, rid: str | None = None):
+        # One request id for every attempt: the worker's busy queue recognises the caller by
+        # it, and the server's log lines of all attempts name it (fruitmap.rpc.request_id).
+        metadata = (
+            ("fruitmap-replicas", str(self.replicas)),
+            *request_ids.metadata(rid or request_ids.new_request_id()),
+        )
 
         def attempt(timeout_s: float):
-            return method(request, timeout=timeout_s, metadata=replicas)
+            return method(request, timeout=timeout_s, metadata=metadata)
 
         return call_with_retries(attempt, self.retry, domain_error, self.retry_stats)
 
@@ -137,10 +147,9 @@ class CompleterClient(ChannelClient):
         """The raw CompleteResponse (PLY bytes in `mesh.ply` when include_ply)."""
         from fruitmap.completer.request_codec import request_from_input
 
-        request = request_from_input(
-            inp, include_ply=include_ply, request_id=request_id or uuid.uuid4().hex
-        )
-        return self._call(self._stub.Complete, request)
+        rid = request_id or uuid.uuid4().hex
+        request = request_from_input(inp, include_ply=include_ply, request_id=rid)
+        return self._call(self._stub.Complete, request, rid)
 
     def complete(self, inp: CompletionInput, include_ply: bool = False) -> CompletionResult:
         """Completes one fruit remotely; raises fruitmap.errors on failure."""

@@ -18,7 +18,9 @@ import grpc
 
 from fruitmap import errors
 from fruitmap.clients.completer_client import channel_target, domain_error
+from fruitmap.rpc import request_id
 from fruitmap.rpc.channel_client import ChannelClient
+from fruitmap.rpc.client_security import ClientSecurity
 from fruitmap.v1 import mapper_pb2, mapper_pb2_grpc
 
 RECONNECT_CODES = (grpc.StatusCode.UNAVAILABLE, grpc.StatusCode.CANCELLED)
@@ -35,17 +37,27 @@ class StreamSummary:
 
 
 class MapperClient(ChannelClient):
-    """Talks to one mapper server (`HOST:PORT`)."""
+    """Talks to one mapper server (`HOST:PORT`), with the TLS and token of `security`."""
 
-    def __init__(self, target: str, *, timeout_s: float = 30.0, max_message_mib: float = 64.0):
-        super().__init__(channel_target(target), max_message_mib=max_message_mib)
+    def __init__(
+        self,
+        target: str,
+        *,
+        timeout_s: float = 30.0,
+        max_message_mib: float = 64.0,
+        security: ClientSecurity | None = None,
+    ):
+        super().__init__(channel_target(target), max_message_mib=max_message_mib, security=security)
         self.timeout_s = timeout_s
         self._stub = mapper_pb2_grpc.MapperServiceStub(self._channel)
 
     def _call(self, method, request, timeout_s: float | None = None, wait_for_ready=False):
         try:
             return method(
-                request, timeout=timeout_s or self.timeout_s, wait_for_ready=wait_for_ready
+                request,
+                timeout=timeout_s or self.timeout_s,
+                wait_for_ready=wait_for_ready,
+                metadata=_new_request_id(),
             )
         except grpc.RpcError as rpc_error:
             raise domain_error(rpc_error, "mapper") from None
@@ -107,17 +119,18 @@ class MapperClient(ChannelClient):
         """Streams Frame messages and reads their acknowledgements, resuming after a broken
         connection. `frames(after)` yields the frames whose sequence number is above `after`
         (None: all of them), in order; it is called again, with the last number the mapper
-        reports as integrated, after each reconnect."""
+        reports as integrated, after each reconnect. A yielded StreamFramesRequest (such as
+        `sequence_frames(..., requests=True)` makes) is sent as it is, which spares a copy of
+        its images; a Frame is wrapped in one."""
         summary = StreamSummary()
         after: int | None = None
+        metadata = _new_request_id()  # one id for the stream, its reconnects included
         while True:
             try:
                 for response in self._stub.StreamFrames(
-                    (
-                        mapper_pb2.StreamFramesRequest(session_id=session_id, frame=frame)
-                        for frame in frames(after)
-                    ),
+                    (_request(session_id, frame) for frame in frames(after)),
                     wait_for_ready=summary.reconnects > 0,
+                    metadata=metadata,
                 ):
                     _count(summary, response)
                     if on_ack is not None:
@@ -175,7 +188,10 @@ class MapperClient(ChannelClient):
         """The whole export (its chunks joined)."""
         request = mapper_pb2.ExportMapRequest(session_id=session_id, format=export_format)
         try:
-            chunks = [r.chunk for r in self._stub.ExportMap(request, timeout=self.timeout_s * 10)]
+            responses = self._stub.ExportMap(
+                request, timeout=self.timeout_s * 10, metadata=_new_request_id()
+            )
+            chunks = [r.chunk for r in responses]
         except grpc.RpcError as rpc_error:
             raise domain_error(rpc_error, "mapper") from None
         return b"".join(chunks)
@@ -188,10 +204,25 @@ class MapperClient(ChannelClient):
             session_id=session_id, include_existing=include_existing
         )
         try:
-            for response in self._stub.WatchFruits(request, timeout=timeout_s):
+            responses = self._stub.WatchFruits(
+                request, timeout=timeout_s, metadata=_new_request_id()
+            )
+            for response in responses:
                 yield response.fruit
         except grpc.RpcError as rpc_error:
             raise domain_error(rpc_error, "mapper") from None
+
+
+def _new_request_id() -> tuple[tuple[str, str], ...]:
+    """Call metadata with a new request id (the server echoes it and logs it)."""
+    return request_id.metadata(request_id.new_request_id())
+
+
+def _request(session_id: str, frame) -> mapper_pb2.StreamFramesRequest:
+    if isinstance(frame, mapper_pb2.StreamFramesRequest):
+        frame.session_id = session_id
+        return frame
+    return mapper_pb2.StreamFramesRequest(session_id=session_id, frame=frame)
 
 
 def _count(summary: StreamSummary, response) -> None:
@@ -204,9 +235,11 @@ def _count(summary: StreamSummary, response) -> None:
         summary.rejections.append((response.frame_index, response.reason, response.message))
 
 
-def sequence_frames(folder, *, rate_hz: float | None = None):
+def sequence_frames(folder, *, rate_hz: float | None = None, requests: bool = False):
     """`frames(after)` for stream_frames from a sequence folder: its PNGs sent as they are
-    (no re-encoding), at `rate_hz` (None: as fast as the stream takes them)."""
+    (no re-encoding), at `rate_hz` (None: as fast as the stream takes them). With `requests`,
+    it yields StreamFramesRequests with the frame built in place: each image is copied once
+    into the message (a Frame wrapped later is copied again, about 0.4 ms a 640x480 frame)."""
     from pathlib import Path
 
     from fruitmap.rpc.arrays import intrinsics_to_proto, se3_to_proto
@@ -215,12 +248,12 @@ def sequence_frames(folder, *, rate_hz: float | None = None):
 
     sequence = Sequence(folder)
     camera = sequence.camera
-    intrinsics = intrinsics_to_proto(camera.K, camera.width, camera.height)
     classes = sequence.instance_classes
+    intrinsics = intrinsics_to_proto(camera.K, camera.width, camera.height)
 
-    def png(sub: str, index: int) -> common_pb2.Image:
-        data = (Path(folder) / sub / (frame_name(index) + ".png")).read_bytes()
-        return common_pb2.Image(encoding=common_pb2.IMAGE_ENCODING_PNG, encoded=data)
+    def png(image: common_pb2.Image, sub: str, index: int) -> None:
+        image.encoding = common_pb2.IMAGE_ENCODING_PNG
+        image.encoded = (Path(folder) / sub / (frame_name(index) + ".png")).read_bytes()
 
     def frames(after: int | None):
         start = time.monotonic()
@@ -230,18 +263,18 @@ def sequence_frames(folder, *, rate_hz: float | None = None):
                 wait = (index - first) / rate_hz - (time.monotonic() - start)
                 if wait > 0:
                     time.sleep(wait)
-            frame = mapper_pb2.Frame(
-                index=index,
-                timestamp_s=float(sequence.timestamps[index]),
-                intrinsics=intrinsics,
-                t_world_camera=se3_to_proto(sequence.T_world_camera[index]),
-                color=png(COLOR_DIR, index),
-                depth=png(DEPTH_DIR, index),
-                depth_scale=camera.depth_scale,
-                instances=png(INSTANCES_DIR, index),
-            )
+            request = mapper_pb2.StreamFramesRequest()
+            frame = request.frame
+            frame.index = index
+            frame.timestamp_s = float(sequence.timestamps[index])
+            frame.intrinsics.CopyFrom(intrinsics)
+            frame.t_world_camera.CopyFrom(se3_to_proto(sequence.T_world_camera[index]))
+            png(frame.color, COLOR_DIR, index)
+            png(frame.depth, DEPTH_DIR, index)
+            frame.depth_scale = camera.depth_scale
+            png(frame.instances, INSTANCES_DIR, index)
             for label, name in classes.items():
                 frame.instance_classes[label] = name
-            yield frame
+            yield request if requests else frame
 
     return frames

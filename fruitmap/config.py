@@ -8,10 +8,10 @@ e.g. FRUITMAP_COMPLETER_PORT=50051.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Literal
 
 import yaml
-from pydantic import Field
+from pydantic import Field, model_validator
 from pydantic_settings import BaseSettings, PydanticBaseSettingsSource, SettingsConfigDict
 
 from fruitmap.errors import InvalidArgumentError
@@ -23,7 +23,7 @@ class ServerSettings(BaseSettings):
     section: ClassVar[str] = ""
 
     # Loopback unless asked: a server reachable from the network must be exposed on purpose
-    # (`--host 0.0.0.0`, as the container image does); the API has no authentication yet.
+    # (`--host 0.0.0.0`, as the container image does), ideally with TLS and tokens (below).
     host: str = Field("127.0.0.1", description="address to bind")
     port: int = Field(50051, ge=0, le=65535, description="port to bind; 0 picks a free one")
     max_message_mib: float = Field(64.0, gt=0, description="max gRPC message size, both ways")
@@ -33,6 +33,32 @@ class ServerSettings(BaseSettings):
     # for the load balancer to stop sending before the server stops taking calls.
     drain_s: float = Field(5.0, ge=0, le=600, description="NOT_SERVING this long before stopping")
     log_level: str = Field("INFO", description="DEBUG, INFO, WARNING or ERROR")
+    log_format: Literal["text", "json"] = Field(
+        "text", description="text, or json: one JSON object a line (fruitmap.log_format)"
+    )
+    # The Prometheus endpoint is off unless asked for: like the gRPC port, it is bound on
+    # `host` (loopback by default) unless metrics_host says otherwise.
+    metrics_port: int = Field(0, ge=0, le=65535, description="Prometheus /metrics port; 0 = off")
+    metrics_host: str = Field("", description="address of /metrics; empty = `host`")
+    # Security (docs/operations.md, "Security and exposure"): file paths only, never secrets
+    # themselves, so no secret sits in a config file, a command line or a settings dump.
+    tls_cert: str = Field("", description="PEM certificate chain; with tls_key the server is TLS")
+    tls_key: str = Field("", description="PEM private key of tls_cert")
+    tls_client_ca: str = Field("", description="PEM CA of client certificates: mutual TLS")
+    token_file: str = Field(
+        "", description="bearer tokens accepted, one a line; empty: FRUITMAP_TOKEN, or none"
+    )
+    # 0: the completer's worker slots already bound its work and its main client, a mapper, is
+    # one peer that fans out; every local test and benchmark is one peer (127.0.0.1) too.
+    max_calls_per_peer: int = Field(0, ge=0, description="calls at once per client; 0 = no limit")
+
+    @model_validator(mode="after")
+    def _tls_files_go_together(self):
+        if bool(self.tls_cert) != bool(self.tls_key):
+            raise ValueError("tls_cert and tls_key go together")
+        if self.tls_client_ca and not self.tls_cert:
+            raise ValueError("tls_client_ca (mutual TLS) needs tls_cert and tls_key")
+        return self
 
 
 class CompleterSettings(ServerSettings):
@@ -55,6 +81,9 @@ class CompleterSettings(ServerSettings):
     prior_files: list[str] = Field(
         default_factory=list, description="extra prior files to serve beside the shipped ones"
     )
+    priors_dir: str = Field(
+        "", description="folder whose *.pt prior files are served beside the shipped ones"
+    )
 
 
 class MapperSettings(ServerSettings):
@@ -73,6 +102,17 @@ class MapperSettings(ServerSettings):
         2, ge=1, le=256, description="completions in flight per session"
     )
     device: str = Field("cpu", description="torch device of the in-process completer")
+    # How the mapper reaches its completer workers (fruitmap.rpc.client_security); no
+    # FRUITMAP_TOKEN fallback: the tokens a mapper accepts are not the one it sends.
+    completer_tls: bool = Field(False, description="TLS to the completers (system CAs)")
+    completer_tls_ca: str = Field("", description="PEM CA the completers' certificates are from")
+    completer_tls_client_cert: str = Field("", description="PEM certificate for mutual TLS")
+    completer_tls_client_key: str = Field("", description="PEM key of completer_tls_client_cert")
+    completer_tls_server_name: str = Field("", description="name the certificates must carry")
+    completer_token_file: str = Field("", description="bearer token sent to the completers")
+    completer_allow_insecure_token: bool = Field(
+        False, description="send the token over plaintext to a non-local completer"
+    )
 
 
 class _YamlSection(PydanticBaseSettingsSource):

@@ -56,6 +56,12 @@ class ResourceExhaustedError(FruitmapError):
         self.retry_after_s = retry_after_s
 
 
+class UnauthenticatedError(FruitmapError):
+    """The call carries no valid credentials (a bearer token missing or not accepted)."""
+
+    default_reason = "UNAUTHENTICATED"
+
+
 class UnavailableError(FruitmapError):
     """A dependency (a completer, say) cannot be reached; retrying later may work."""
 

@@ -2,8 +2,9 @@
 
 fruits.json is a list with, per fruit: id, species, T_world_object (4x4 row-major Sim(3),
 rotation block = scale x R), scale, mesh (path relative to the folder), status, observations;
-we add latent, iterations, converged, time_s, status_message and the observed and contradicted
-fractions (`fruitmap demo`). Meshes are in the world frame.
+we add latent, iterations, converged, time_s, status_message, the observed and contradicted
+fractions (`fruitmap demo`) and `size` (height, equatorial diameter, volume, mass:
+docs/completer.md, "Fruit size"). Meshes are in the world frame.
 """
 
 from __future__ import annotations

@@ -58,11 +58,13 @@ def test_undecodable_image_is_rejected():
     with pytest.raises(InvalidArgumentError, match="depth: bytes are not a PNG or JPEG") as error:
         arrays.image_from_proto(message, "depth")
     assert error.value.reason == "BAD_IMAGE"
-    # A valid header with the pixel data cut off passes the size check, then fails to decode.
+    # A valid header with the pixel data cut off passes the size check, then fails the
+    # structure check that keeps libpng quiet (fruitmap/rpc/png_structure.py).
     png = arrays.image_to_proto(np.ones((30, 40), np.uint16), "png").encoded
     message = common_pb2.Image(encoding=common_pb2.IMAGE_ENCODING_PNG, encoded=png[:40])
-    with pytest.raises(InvalidArgumentError, match="not a decodable image"):
+    with pytest.raises(InvalidArgumentError, match="not a valid PNG") as error:
         arrays.image_from_proto(message, "depth")
+    assert error.value.reason == "BAD_IMAGE"
 
 
 @pytest.mark.parametrize("encoding", ["png", "jpeg"])

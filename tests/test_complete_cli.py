@@ -70,7 +70,22 @@ def _check_outputs(out) -> dict:
     assert len(mesh.faces) > 0
     # World frame: the mesh sits at the fruit (1 m from the origin), around the fitted centre.
     assert np.linalg.norm(mesh.vertices.mean(axis=0) - SPHERE_CENTRE) < 0.05
+    _check_size(result, mesh)
     return result
+
+
+def _check_size(result: dict, mesh) -> None:
+    """result.json's `size` is the size of mesh.ply in the fitted object frame."""
+    from fruitmap.geometry.fruit_size import fruit_size
+
+    size = result["size"]
+    assert set(size) == {"height_m", "equatorial_diameter_m", "volume_m3", "volume_watertight",
+                         "mass_kg", "diameter_range_m"}  # fmt: skip
+    measured = fruit_size(mesh.vertices, mesh.faces, np.array(result["T_world_object"]))
+    assert size["height_m"] == pytest.approx(measured.height_m, rel=1e-6)
+    assert size["equatorial_diameter_m"] == pytest.approx(measured.equatorial_diameter_m, rel=1e-6)
+    assert size["volume_m3"] == pytest.approx(measured.volume_m3, rel=1e-5)
+    assert size["volume_watertight"] is True
 
 
 def test_complete_with_views_in_process(files, tmp_path):
@@ -131,6 +146,8 @@ def test_complete_through_a_server_matches_in_process(files, tmp_path):
     local = _check_outputs(tmp_path / "local")
     assert remote["server"] == address
     np.testing.assert_allclose(remote["T_world_object"], local["T_world_object"], atol=1e-5)
+    for key in ("height_m", "equatorial_diameter_m", "volume_m3"):
+        assert remote["size"][key] == pytest.approx(local["size"][key], rel=1e-4)
     assert remote["iterations"] == local["iterations"]
 
 

@@ -87,6 +87,11 @@ def test_a_mostly_unseen_fruit_is_refitted_whatever_its_first_fit_says(mostly_un
         assert _pose_plausible(restarted, prior)
     kept_first = "kept the first fit" in restarted.status_message
     assert kept_first == (_cost(restarted) == _cost(single))
+    # Only the restarted run has fits to spread its diameter over (size_spread.py).
+    assert single.size.diameter_range is None
+    spread = restarted.size.diameter_range
+    assert spread is not None and 1 <= spread.fits <= 6
+    assert spread.min_m <= restarted.size.equatorial_diameter_m <= spread.max_m
 
 
 def test_the_lowest_cost_plausible_fit_is_kept():

@@ -393,6 +393,14 @@ def test_grpc_completion_equals_in_process(served, prior):
     assert remote.points_contradicted_fraction == pytest.approx(
         local.points_contradicted_fraction, abs=1e-9
     )
+    assert response.HasField("size")
+    assert remote.size.height_m == pytest.approx(local.size.height_m, rel=1e-5)
+    assert remote.size.equatorial_diameter_m == pytest.approx(
+        local.size.equatorial_diameter_m, rel=1e-5
+    )
+    assert remote.size.volume_m3 == pytest.approx(local.size.volume_m3, rel=1e-5)
+    assert remote.size.volume_watertight == local.size.volume_watertight
+    assert (remote.size.mass_kg is None) == (local.size.mass_kg is None)
 
     import io
 

@@ -210,6 +210,10 @@ def test_fruits_are_completed_paged_fetched_exported_and_watched(client, frames)
     T = np.array(fruit.t_world_object.matrix).reshape(4, 4)
     assert len(mesh.faces) > 100 and np.linalg.norm(T[:3, 3] - BALLS[0].centre) < 0.01
     assert fruit.observations > 3 and 0 < fruit.observed_fraction <= 1
+    # The size of the fruit's mesh (docs/completer.md, "Fruit size"): a ball 8 cm across.
+    assert fruit.HasField("size") and fruit.size.volume_watertight
+    assert 0.04 < fruit.size.equatorial_diameter_m < 0.12 and 0.04 < fruit.size.height_m < 0.12
+    assert fruit.size.volume_m3 > 0
     with pytest.raises(NotFoundError):
         client.get_fruit("robot-1", 99)
 
@@ -218,8 +222,15 @@ def test_fruits_are_completed_paged_fetched_exported_and_watched(client, frames)
     assert {"fruits.json", "background.ply", "tracking.json", "meshes/1.ply"} <= names
     entries = json.loads(archive.read("fruits.json"))
     assert [e["id"] for e in entries] == [1, 2]
+    assert entries[0]["size"]["equatorial_diameter_m"] == pytest.approx(
+        fruit.size.equatorial_diameter_m
+    )
     text = client.export_map("robot-1", mapper_pb2.EXPORT_FORMAT_CSV).decode()
     assert text.splitlines()[0].startswith("id,species,status") and len(text.splitlines()) == 3
+    header, first = (line.split(",") for line in text.splitlines()[:2])
+    row = dict(zip(header, first, strict=True))
+    assert float(row["equatorial_diameter_m"]) == pytest.approx(fruit.size.equatorial_diameter_m)
+    assert float(row["volume_m3"]) > 0 and row["mass_kg"] == ""  # no density defined
     chunks = list(
         client._stub.ExportMap(mapper_pb2.ExportMapRequest(session_id="robot-1", format=3))
     )

@@ -1,10 +1,12 @@
 """The shared server layer against hostile input and shutdown: bytes that are not protobuf,
-echoed values far too long for a status, and a drain that a polling health check can see."""
+echoed values far too long for a status, a drain that a polling health check can see, and
+health watches that a stop ends."""
 
 from __future__ import annotations
 
 import logging
 import signal
+import threading
 import time
 
 import grpc
@@ -96,6 +98,9 @@ def test_a_huge_echoed_value_still_gets_a_status_with_its_reason(completer_serve
 def test_rejections_are_logged_short_and_rate_limited(completer_server, caplog):
     request = completer_pb2.CompleteRequest(species="y" * 100_000)
     channel = grpc.insecure_channel(f"127.0.0.1:{completer_server.port}")
+    # The limit is per process and per second: an earlier test's rejections can fill the
+    # current second, and 200 quick ones would then all be dropped. Start in a second of our own.
+    time.sleep(1.1)
     with caplog.at_level(logging.INFO, logger="fruitmap.rpc.status"), channel:
         stub = completer_pb2_grpc.CompleterServiceStub(channel)
         for _ in range(200):
@@ -128,3 +133,30 @@ def test_on_sigterm_a_polling_health_check_sees_not_serving_before_the_server_st
     finally:
         server.stop()
     assert "draining for 2.0 s" in server.log_text
+
+
+def test_stop_ends_an_open_health_watch_after_not_serving_instead_of_waiting_out_the_grace():
+    grace_s = 10.0
+    settings = CompleterSettings(host="127.0.0.1", port=0, grace_s=grace_s)
+    server, _ = build_completer_server(settings, prior_store=PriorStore({}))
+    statuses, ended = [], threading.Event()
+    with grpc.insecure_channel(f"127.0.0.1:{server.port}") as channel:
+        stream = health_pb2_grpc.HealthStub(channel).Watch(
+            health_pb2.HealthCheckRequest(), timeout=60
+        )
+        statuses.append(next(stream).status)  # the stream is open and answered
+
+        def read() -> None:
+            statuses.extend(reply.status for reply in stream)  # raises if cancelled
+            ended.set()
+
+        reader = threading.Thread(target=read, daemon=True)
+        reader.start()
+        started = time.monotonic()
+        server.stop(grace_s=grace_s)
+        stop_s = time.monotonic() - started
+        reader.join(timeout=grace_s)
+    assert ended.is_set()  # an OK end of the stream, not a cancellation at the grace's end
+    assert stop_s < grace_s / 2
+    assert statuses[0] == health_pb2.HealthCheckResponse.SERVING
+    assert statuses[-1] == health_pb2.HealthCheckResponse.NOT_SERVING

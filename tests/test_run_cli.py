@@ -9,6 +9,7 @@ import pytest
 import trimesh
 
 from fruitmap.cli.main import main
+from fruitmap.geometry.fruit_size import fruit_size
 from fruitmap.synth.pipeline import SynthConfig, generate_sequence
 
 # Outcomes rest on floating-point fits, training or fusion: run again on another numeric path.
@@ -39,6 +40,13 @@ def test_run_writes_the_contract_files_and_every_fruit_has_a_mesh(row, tmp_path,
         assert np.linalg.norm(mesh.vertices.mean(axis=0) - T[:3, 3]) < 0.03
         assert np.cbrt(np.linalg.det(T[:3, :3])) == pytest.approx(fruit["scale"], rel=1e-6)
         assert (out / "observations" / f"{fruit['id']}.ply").is_file()
+        # The size of that mesh in the fruit's object frame (docs/completer.md, "Fruit size").
+        measured = fruit_size(mesh.vertices, mesh.faces, T)
+        assert fruit["size"]["height_m"] == pytest.approx(measured.height_m, rel=1e-5)
+        assert fruit["size"]["equatorial_diameter_m"] == pytest.approx(
+            measured.equatorial_diameter_m, rel=1e-5
+        )
+        assert fruit["size"]["volume_m3"] > 0
     background = trimesh.load(out / "background.ply", force="mesh")
     assert len(background.faces) > 1000 and background.visual.vertex_colors.shape[1] == 4
     tracking = json.loads((out / "tracking.json").read_text())

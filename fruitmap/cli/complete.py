@@ -3,7 +3,8 @@
 Writes DIR/mesh.ply (world frame, metres) and DIR/result.json (design brief Sec. 2): species,
 T_world_object (4x4 row-major Sim(3), rotation block = scale x R), scale, latent, iterations,
 converged, time_s, plus status, status_message, term_costs, cost_history, timings, the observed
-and contradicted fractions, the number of points and views, `server` / `device`, and the
+and contradicted fractions, the fruit's `size` (height, equatorial diameter, volume, mass),
+the number of points and views, `server` / `device`, and the
 `parameters` used (`--preset`, overrides, and the species' defaults for the rest); the keys are
 listed in docs/completer.md.
 """
@@ -35,7 +36,11 @@ def register(subparsers) -> None:
     parser.add_argument("--server", help="completer HOST:PORT[,HOST:PORT...]; default in-process")
     parser.add_argument("--device", default="cpu", help="torch device in-process: cpu or cuda")
     parser.add_argument("--torch-threads", type=int, default=2, help="in-process torch threads")
-    parser.add_argument("--prior", help="prior file to use in-process instead of the shipped one")
+    parser.add_argument(
+        "--prior",
+        help="prior file to use in-process instead of the shipped one (with --server: only its "
+        "species definition, for result.json's parameters)",
+    )
     parser.add_argument("--max-views", type=int, default=5, help="views kept (largest masks)")
     parser.add_argument(
         "--groundtruth-ids",
@@ -73,6 +78,9 @@ def register(subparsers) -> None:
         "request is (docs/api.md)",
     )
     parser.add_argument("--timeout-s", type=float, default=120.0, help="remote call deadline")
+    from fruitmap.cli.client_options import add_client_security_arguments
+
+    add_client_security_arguments(parser, server="--server")
     parser.set_defaults(func=run)
 
 
@@ -179,29 +187,31 @@ def _in_process_completer(args, species: str):
     import torch
 
     from fruitmap.completer.pipeline import complete
-    from fruitmap.errors import InvalidArgumentError
-    from fruitmap.priors.prior import load_prior
+    from fruitmap.priors.prior import check_species, load_prior
 
     torch.set_num_threads(args.torch_threads)
     prior = load_prior(args.prior or species, device=args.device)
-    if prior.species != species:
-        raise InvalidArgumentError(
-            f"--prior is a {prior.species} prior but --species is {species}",
-            reason="SPECIES_MISMATCH",
-        )
+    check_species(prior, species, f"--prior {args.prior}")
+    # The prior file's own species definition (a species fruitmap does not ship has only it).
+    args.species_definition = prior.definition
     return lambda inp: complete(inp, prior, device=args.device)
 
 
 def _remote_completer(args):
+    from fruitmap.cli.client_options import client_security_from_args
     from fruitmap.clients.completer_client import CompleterClient
 
-    client = CompleterClient(args.server, timeout_s=args.timeout_s)
+    security = client_security_from_args(args)
+    client = CompleterClient(args.server, timeout_s=args.timeout_s, security=security)
     return client.complete, client.close
 
 
-def result_json(result, *, time_s: float, server: str | None, device: str, inp) -> dict:
-    """The result.json document of one completion."""
-    from fruitmap.completer.pipeline import resolved_params
+def result_json(
+    result, *, time_s: float, server: str | None, device: str, inp, definition=None
+) -> dict:
+    """The result.json document of one completion; `definition`: the species definition it
+    used (default the shipped one of its species)."""
+    from fruitmap.geometry.fruit_size import size_json
 
     return {
         "species": result.species,
@@ -219,14 +229,38 @@ def result_json(result, *, time_s: float, server: str | None, device: str, inp) 
         "observed_fraction": float(result.observed_fraction),
         "contradicted_fraction": float(result.contradicted_fraction),
         "points_contradicted_fraction": float(result.points_contradicted_fraction),
+        # Height, equatorial diameter, volume, mass (docs/completer.md, "Fruit size").
+        "size": size_json(result.size),
         "points": len(inp.points_world),
         "views": len(inp.views),
         "server": server,
         "device": None if server else device,
         # What the completion used, with the species' defaults filled in for unset fields (a
         # remote worker of the same version applies the same values).
-        "parameters": resolved_params(inp.species, inp.params).model_dump(),
+        "parameters": _parameters_used(inp, definition),
     }
+
+
+def _parameters_used(inp, definition) -> dict:
+    """Every parameter the completion used; only the request's own settings when the species'
+    definition is not known here (a remote worker's prior of a species fruitmap does not ship:
+    pass its file as --prior too to record them all)."""
+    from fruitmap.completer.pipeline import resolved_params
+    from fruitmap.species import SPECIES
+
+    definition = definition or SPECIES.get(inp.species)
+    if definition is None:
+        return inp.params.overrides()
+    return resolved_params(inp.species, inp.params, definition).model_dump()
+
+
+def _remote_definition(args, species: str):
+    """The species definition of --prior FILE when given beside --server (for result.json)."""
+    from fruitmap.priors.prior import ShapePrior, check_species
+
+    if not args.prior:
+        return None
+    return check_species(ShapePrior.load(args.prior), species, f"--prior {args.prior}").definition
 
 
 def run(args: argparse.Namespace) -> int:
@@ -236,6 +270,7 @@ def run(args: argparse.Namespace) -> int:
     close = None
     if args.server:
         run_completion, close = _remote_completer(args)
+        args.species_definition = _remote_definition(args, inp.species)
     else:
         run_completion = _in_process_completer(args, inp.species)
     try:
@@ -248,10 +283,19 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "mesh.ply").write_bytes(mesh_ply_bytes(result.vertices_world, result.faces))
-    document = result_json(result, time_s=time_s, server=args.server, device=args.device, inp=inp)
+    document = result_json(
+        result,
+        time_s=time_s,
+        server=args.server,
+        device=args.device,
+        inp=inp,
+        definition=getattr(args, "species_definition", None),
+    )
     (out / "result.json").write_text(json.dumps(document, indent=2) + "\n")
+    size = result.size
+    diameter = "" if size is None else f", diameter {1000 * size.equatorial_diameter_m:.1f} mm"
     print(
-        f"{result.species}: scale {result.scale:.3f}, {result.iterations} iterations, "
+        f"{result.species}: scale {result.scale:.3f}{diameter}, {result.iterations} iterations, "
         f"{result.status.value}, {time_s:.2f} s -> {out / 'mesh.ply'}, {out / 'result.json'}"
     )
     return 0

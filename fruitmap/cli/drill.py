@@ -3,8 +3,10 @@ Of the mapper service (fruitmap.evaluation.drills): mapper-kills, completer-kill
 malformed-frames; without --dataset these first write a 640x480 synthetic row. Of the completer
 workers through the robots' client (fruitmap.evaluation.completer_load): completer-load
 (--requests at once to --workers workers, against the same one after another on one worker)
-and completer-load-kills (the same while one worker is SIGKILLed --kills times). Prints the
-counts and writes OUT/<name>.json."""
+and completer-load-kills (the same while one worker is SIGKILLed --kills times). Of one
+completer worker's input handling (fruitmap.evaluation.completer_fuzz): completer-fuzz
+(--requests malformed requests of seven kinds; status codes, reasons and the worker's log size).
+Prints the counts and writes OUT/<name>.json."""
 
 from __future__ import annotations
 
@@ -19,6 +21,7 @@ DRILLS = (
     "malformed-frames",
     "completer-load",
     "completer-load-kills",
+    "completer-fuzz",
 )
 
 
@@ -33,7 +36,7 @@ def register(subparsers) -> None:
     parser.add_argument("--kills", type=int, default=10, help="mapper-kills, completer-kills")
     parser.add_argument("--down-s", type=float, default=30.0, help="workers-down")
     parser.add_argument("--count", type=int, default=1000, help="malformed-frames")
-    parser.add_argument("--requests", type=int, default=200, help="completer-load*")
+    parser.add_argument("--requests", type=int, default=200, help="completer-load*, completer-fuzz")
     parser.add_argument("--workers", type=int, default=2, help="completer-load*")
     parser.add_argument("--out", default="bench_out/drills", help="output folder")
     parser.set_defaults(func=run)
@@ -44,6 +47,10 @@ def run(args: argparse.Namespace) -> int:
     from fruitmap.evaluation import drills
     from fruitmap.evaluation.provenance import provenance
 
+    if args.name == "completer-fuzz":
+        from fruitmap.evaluation.completer_fuzz import completer_fuzz
+
+        return _write(args, provenance(), completer_fuzz(requests=args.requests, seed=args.seed))
     if args.name.startswith("completer-load"):
         from fruitmap.evaluation.completer_load import completer_load
 

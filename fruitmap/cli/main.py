@@ -22,6 +22,7 @@ COMMAND_MODULES = [
     "fruitmap.cli.synth",
     "fruitmap.cli.demo",
     "fruitmap.cli.prior",
+    "fruitmap.cli.species",
     "fruitmap.cli.scans",
 ]
 

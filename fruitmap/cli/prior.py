@@ -19,7 +19,15 @@ def register(subparsers) -> None:
         help="train a DeepSDF prior on procedural shapes or a folder of meshes",
         description="Auto-decoder training (latent 32, clamped L1, code regularisation).",
     )
-    train.add_argument("--species", required=True, help="species name stored in the prior")
+    train.add_argument(
+        "--species",
+        required=True,
+        help="species name stored in the prior; one fruitmap does not ship needs --definition, "
+        "or gets a definition derived from the meshes' sizes (written beside --out as NAME.yaml)",
+    )
+    train.add_argument(
+        "--definition", metavar="FILE", help="species definition (YAML/JSON) stored in the prior"
+    )
     source = train.add_mutually_exclusive_group(required=True)
     source.add_argument("--procedural", metavar="SPECIES", help="train on procedural shapes")
     source.add_argument("--meshes", metavar="DIR", help="train on the scans/meshes in DIR")
@@ -91,11 +99,73 @@ def _mesh_files(args) -> list[Path]:
 
 
 def _load_meshes(args) -> tuple[list, str]:
-    from fruitmap.shapes.scan_import import import_scan
+    """The usable meshes of --meshes DIR; the others are skipped with their reason (stderr),
+    and NO_USABLE_MESH lists them all when none is left."""
+    import sys
 
-    paths = _mesh_files(args)
-    meshes = [import_scan(p, units=args.units, up_axis=args.up_axis) for p in paths]
-    return meshes, f"meshes from {Path(args.meshes).name}/: " + ", ".join(p.name for p in paths)
+    from fruitmap.errors import FruitmapError
+    from fruitmap.shapes.scan_import import SCAN_SUFFIXES, import_scan
+
+    folder = Path(args.meshes)
+    if not folder.is_dir():
+        raise NotFoundError(f"mesh folder {folder}: no such folder", reason="MESHES_NOT_FOUND")
+    meshes, used, skipped = [], [], []
+    for path in sorted(p for p in folder.iterdir() if p.is_file()):
+        why = _filtered_out(path, args, SCAN_SUFFIXES)
+        if why is None:
+            try:
+                meshes.append(import_scan(path, units=args.units, up_axis=args.up_axis))
+                used.append(path.name)
+                continue
+            except FruitmapError as error:
+                why = f"{error.message} [{error.reason}]"
+        skipped.append(f"{path.name}: {why}")
+    if not meshes:
+        listing = "; ".join(skipped) or "the folder is empty"
+        raise InvalidArgumentError(
+            f"no usable mesh in {folder}: {listing}",
+            reason="NO_USABLE_MESH",
+            metadata={"skipped": len(skipped)},
+        )
+    for line in skipped:
+        print(f"skipped {line}", file=sys.stderr)
+    return meshes, f"meshes from {folder.name}/: " + ", ".join(used)
+
+
+def _filtered_out(path: Path, args, suffixes) -> str | None:
+    """Why `path` is not a training mesh by its name (None: it is one to import)."""
+    if path.suffix.lower() not in suffixes:
+        return f"not a mesh file ({', '.join(suffixes)})"
+    if args.include and not any(fnmatch.fnmatch(path.name, g) for g in args.include):
+        return "not matched by --include"
+    if args.exclude and any(fnmatch.fnmatch(path.name, g) for g in args.exclude):
+        return "matched by --exclude"
+    return None
+
+
+def _given_definition(args, meshes: list):
+    """The species definition to train with: --definition FILE, None for a shipped species
+    (train_prior takes its own), else one derived from `meshes` (written once trained)."""
+    from fruitmap.species import SPECIES
+    from fruitmap.species_definition import read_definition
+    from fruitmap.species_derivation import derive_definition
+
+    if args.definition:
+        return read_definition(args.definition), False
+    if args.species in SPECIES:
+        return None, False
+    beside = _derived_definition_path(args)
+    if beside.exists():
+        raise InvalidArgumentError(
+            f"{beside} already exists: pass it as --definition {beside} (or remove it to "
+            "derive a new one)",
+            reason="DEFINITION_EXISTS",
+        )
+    return derive_definition(args.species, meshes), True
+
+
+def _derived_definition_path(args) -> Path:
+    return Path(args.out).parent / f"{args.species}.yaml"
 
 
 def run_train(args) -> int:
@@ -114,6 +184,7 @@ def run_train(args) -> int:
         source = f"procedural {args.procedural} seeds {seeds[0]}..{seeds[-1]}"
     else:
         meshes, source = _load_meshes(args)
+    definition, derived = _given_definition(args, meshes)
     overrides = {
         "epochs": args.epochs,
         "shapes_per_batch": args.shapes_per_batch,
@@ -137,8 +208,18 @@ def run_train(args) -> int:
         progress=not args.no_progress,
         radius_bound_m=args.radius_bound,
         clamp_distance_m=args.clamp,
+        definition=definition,
     )
     path = prior.save(args.out)
+    if derived:
+        from fruitmap.species_definition import write_definition
+
+        written = write_definition(prior.definition, _derived_definition_path(args))
+        print(
+            f"species {args.species!r} is not shipped: wrote the definition derived from the "
+            f"meshes' sizes to {written} (also stored in the prior); check it, and pass it as "
+            "--definition when training again"
+        )
     t = prior.training
     print(
         f"wrote {path} ({path.stat().st_size / 1024:.0f} KiB): {t['shapes']} shapes, "

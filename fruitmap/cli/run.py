@@ -34,6 +34,9 @@ def _common(parser: argparse.ArgumentParser) -> None:
     )  # fmt: skip
     parser.add_argument("--device", default="cpu", help="torch device in-process: cpu or cuda")
     parser.add_argument("--threads", type=int, default=2, help="torch threads in-process")
+    from fruitmap.cli.client_options import add_client_security_arguments
+
+    add_client_security_arguments(parser, server="--completer or --mapper")
 
 
 def register(subparsers) -> None:
@@ -94,6 +97,7 @@ def _completer(args, needed: bool = True):
     """The completer of --completer (remote) or in this process; None if not `needed`."""
     import torch
 
+    from fruitmap.cli.client_options import client_security_from_args
     from fruitmap.mapper.completers import make_completer
     from fruitmap.torch_device import checked_device
 
@@ -103,7 +107,8 @@ def _completer(args, needed: bool = True):
     if not args.completer:
         checked_device(args.device)
         torch.set_num_threads(args.threads)
-    completer = make_completer(args.completer, device=args.device)
+    security = client_security_from_args(args) if args.completer else None
+    completer = make_completer(args.completer, device=args.device, security=security)
     try:
         yield completer
     finally:
@@ -138,6 +143,7 @@ def _run_remote(args: argparse.Namespace) -> int:
     import zipfile
     from pathlib import Path
 
+    from fruitmap.cli.client_options import client_security_from_args
     from fruitmap.cli.stream import stream_sequence
     from fruitmap.clients.mapper_client import MapperClient
     from fruitmap.errors import InvalidArgumentError
@@ -150,10 +156,15 @@ def _run_remote(args: argparse.Namespace) -> int:
                 "decides (fruitmap serve mapper --completer ...)",
                 reason="BAD_ARG",
             )
+    security = client_security_from_args(args)
     session_id, summary, seconds = stream_sequence(
-        args.dataset, args.mapper, map_params=parse_map_params(args.map_param), close=True
+        args.dataset,
+        args.mapper,
+        map_params=parse_map_params(args.map_param),
+        close=True,
+        security=security,
     )
-    with MapperClient(args.mapper) as client:
+    with MapperClient(args.mapper, security=security) as client:
         archive = client.export_map(session_id)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import argparse
-import logging
+
+from fruitmap.cli.client_options import add_client_security_arguments, client_security_dests
 
 
 def _add_common(parser: argparse.ArgumentParser) -> None:
@@ -21,6 +22,39 @@ def _add_common(parser: argparse.ArgumentParser) -> None:
         "--drain-s",
         type=float,
         help="on SIGTERM, health says NOT_SERVING this long before the server stops (default 5)",
+    )
+    parser.add_argument(
+        "--metrics-port", type=int, help="serve Prometheus metrics on this port (default 0: off)"
+    )
+    parser.add_argument("--metrics-host", help="address of the metrics port (default: --host)")
+    parser.add_argument(
+        "--log-format", choices=["text", "json"], help="text (default) or json: one object a line"
+    )
+    _add_security(parser)
+
+
+def _add_security(parser: argparse.ArgumentParser) -> None:
+    """TLS, tokens and the per-peer limit of a server (docs/operations.md, "Security")."""
+    group = parser.add_argument_group("security (default: plaintext, no token, no peer limit)")
+    group.add_argument("--tls-cert", metavar="FILE", help="PEM certificate chain: serve TLS")
+    group.add_argument("--tls-key", metavar="FILE", help="PEM private key of --tls-cert")
+    group.add_argument(
+        "--tls-client-ca",
+        metavar="FILE",
+        help="PEM CA: mutual TLS, every client must present a certificate it signed",
+    )
+    group.add_argument(
+        "--token-file",
+        metavar="FILE",
+        help="bearer tokens accepted, one a line (re-read when it changes); default: "
+        "FRUITMAP_TOKEN, else no token needed",
+    )
+    group.add_argument(
+        "--max-calls-per-peer",
+        type=int,
+        metavar="N",
+        help="calls at once per client (certificate or address), more get RESOURCE_EXHAUSTED "
+        "PEER_LIMIT; default 0: no limit",
     )
 
 
@@ -52,6 +86,9 @@ def register(subparsers) -> None:
         dest="prior_files",
         help="extra prior file to serve (repeatable)",
     )
+    completer.add_argument(
+        "--priors-dir", help="serve every *.pt prior file in this folder too (one per species)"
+    )
     completer.set_defaults(func=_run_completer)
 
     mapper = which.add_parser("mapper", help="the stateful mapper service")
@@ -72,24 +109,57 @@ def register(subparsers) -> None:
         "--completion-workers", type=int, help="completions in flight per session (default 2)"
     )
     mapper.add_argument("--device", help="torch device of the in-process completer")
+    add_client_security_arguments(
+        mapper, prefix="completer-", server="the completers (--completer)", token_env=False
+    )
     mapper.set_defaults(func=_run_mapper)
 
 
-_COMMON = ("host", "port", "max_message_mib", "max_workers", "grace_s", "drain_s")
+_COMMON = (
+    "host",
+    "port",
+    "max_message_mib",
+    "max_workers",
+    "grace_s",
+    "drain_s",
+    "metrics_port",
+    "metrics_host",
+    "log_format",
+    "tls_cert",
+    "tls_key",
+    "tls_client_ca",
+    "token_file",
+    "max_calls_per_peer",
+)
 
 
 def _flags(args, names) -> dict:
     return {name: getattr(args, name, None) for name in (*_COMMON, *names)}
 
 
+def _configure_logging(settings, args) -> None:
+    from fruitmap.log_format import configure_logging
+
+    # --log-level beats the settings' log_level unless left at its default.
+    level = settings.log_level if args.log_level == "INFO" else args.log_level
+    configure_logging(level, settings.log_format)
+
+
 def _run_completer(args) -> int:
     from fruitmap.completer.server import serve
     from fruitmap.config import CompleterSettings, load_settings
 
-    names = ("max_concurrent_requests", "max_request_s", "device", "torch_threads", "prior_files")
+    names = (
+        "max_concurrent_requests",
+        "max_request_s",
+        "device",
+        "torch_threads",
+        "prior_files",
+        "priors_dir",
+    )
     flags = _flags(args, names)
     settings = load_settings(CompleterSettings, args.config, **flags)
-    logging.getLogger().setLevel(settings.log_level if args.log_level == "INFO" else args.log_level)
+    _configure_logging(settings, args)
     serve(settings)
     return 0
 
@@ -105,8 +175,9 @@ def _run_mapper(args) -> int:
         "max_sessions",
         "completion_workers",
         "device",
+        *client_security_dests("completer-"),
     )
     settings = load_settings(MapperSettings, args.config, **_flags(args, names))
-    logging.getLogger().setLevel(settings.log_level if args.log_level == "INFO" else args.log_level)
+    _configure_logging(settings, args)
     serve(settings)
     return 0

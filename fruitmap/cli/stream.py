@@ -28,6 +28,9 @@ def register(subparsers) -> None:
         help="a map setting of a new session (docs/mapper.md); repeatable",
     )  # fmt: skip
     parser.add_argument("--close", action="store_true", help="close the session at the end")
+    from fruitmap.cli.client_options import add_client_security_arguments
+
+    add_client_security_arguments(parser, server="--server")
     parser.set_defaults(func=run)
 
 
@@ -52,10 +55,10 @@ def _rate_hz(rate: str, sequence) -> float | None:
 
 def stream_sequence(
     dataset: str, server: str, *, session_id: str = "", robot_id: str = "", rate: str = "max",
-    map_params: dict | None = None, close: bool = False, progress: bool = True,
+    map_params: dict | None = None, close: bool = False, progress: bool = True, security=None,
 ):  # fmt: skip
-    """Streams `dataset` into a session of the mapper at `server`; returns (session id,
-    StreamSummary, seconds)."""
+    """Streams `dataset` into a session of the mapper at `server` (reached with `security`, a
+    ClientSecurity); returns (session id, StreamSummary, seconds)."""
     from fruitmap.clients.mapper_client import MapperClient, sequence_frames
     from fruitmap.errors import NotFoundError
     from fruitmap.rpc.arrays import intrinsics_to_proto
@@ -63,7 +66,7 @@ def stream_sequence(
 
     sequence = Sequence(dataset)
     camera = sequence.camera
-    with MapperClient(server) as client:
+    with MapperClient(server, security=security) as client:
         try:
             if not session_id:
                 raise NotFoundError("new session")
@@ -84,7 +87,7 @@ def stream_sequence(
         start = time.perf_counter()
         summary = client.stream_frames(
             session_id,
-            sequence_frames(dataset, rate_hz=_rate_hz(rate, sequence)),
+            sequence_frames(dataset, rate_hz=_rate_hz(rate, sequence), requests=True),
             on_ack=(lambda _: bar.update(1)) if bar is not None else None,
         )
         seconds = time.perf_counter() - start
@@ -96,6 +99,7 @@ def stream_sequence(
 
 
 def run(args: argparse.Namespace) -> int:
+    from fruitmap.cli.client_options import client_security_from_args
     from fruitmap.mapper.settings import parse_map_params
 
     session_id, summary, seconds = stream_sequence(
@@ -106,6 +110,7 @@ def run(args: argparse.Namespace) -> int:
         rate=args.rate,
         map_params=parse_map_params(args.map_param),
         close=args.close,
+        security=client_security_from_args(args),
     )
     for index, reason, message in summary.rejections:
         print(f"frame {index} rejected [{reason}]: {message}")

@@ -124,7 +124,10 @@ def mapper_kills(dataset, *, kills: int = 10, seed: int = 0, checkpoint_every: i
             with MapperClient(server.address) as client:
                 _session(client, dataset, "drill")
                 summary = client.stream_frames(
-                    "drill", sequence_frames(dataset), on_ack=on_ack, max_reconnects=10 * kills
+                    "drill",
+                    sequence_frames(dataset, requests=True),
+                    on_ack=on_ack,
+                    max_reconnects=10 * kills,
                 )
                 stop.set()
                 trigger.set()
@@ -208,7 +211,7 @@ def completer_kills(dataset, *, kills: int = 10, restart_after_s: float = 1.0) -
     try:
         with MapperClient(mapper.address) as client:
             _session(client, dataset, "drill")
-            client.stream_frames("drill", sequence_frames(dataset))
+            client.stream_frames("drill", sequence_frames(dataset, requests=True))
             client.close_session("drill", wait_for_completion=False)
             _wait_closed(client, "drill", 1800)
             done.set()
@@ -261,7 +264,7 @@ def workers_down(dataset, *, down_s: float = 30.0, at_fraction: float = 0.3) -> 
         with MapperClient(mapper.address) as client:
             _session(client, dataset, "drill")
             start = time.monotonic()
-            client.stream_frames("drill", sequence_frames(dataset), on_ack=on_ack)
+            client.stream_frames("drill", sequence_frames(dataset, requests=True), on_ack=on_ack)
             ingest_s = time.monotonic() - start
             while state["up_at"] is None:
                 time.sleep(0.2)
@@ -296,7 +299,7 @@ def malformed_frames(dataset, *, count: int = 1000, seed: int = 0) -> dict:
         with MapperClient(mapper.address) as client:
             for session_id in ("clean", "mixed"):
                 _session(client, dataset, session_id)
-            client.stream_frames("clean", sequence_frames(dataset))
+            client.stream_frames("clean", sequence_frames(dataset, requests=True))
             valid = list(sequence_frames(dataset)(None))
             stream, kinds = corrupted_stream(valid, count, seed)
             acks = []

@@ -14,6 +14,7 @@ their own sessions (frames per second of each, until its last acknowledgement).
 
 from __future__ import annotations
 
+import os
 import statistics
 import time
 from dataclasses import asdict, dataclass, field
@@ -27,6 +28,7 @@ from fruitmap.mapper.pipeline import STEPS
 @dataclass
 class IngestRun:
     fps: float
+    cpu_ms_per_frame: float  # this process, all its threads
     step_ms: dict[str, float]
     fruits: int
     fruit_submap_mb: float  # mean memory of one fruit submap
@@ -42,8 +44,14 @@ class MapperBenchmarkResult:
     runs: list[IngestRun] = field(default_factory=list)
     open3d_floor_fps: list[float] = field(default_factory=list)
     grpc_fps: list[float] = field(default_factory=list)  # one robot through a server
+    # CPU per frame of that run: the server process, and the robot client (this process)
+    grpc_server_cpu_ms: list[float] = field(default_factory=list)
+    grpc_client_cpu_ms: list[float] = field(default_factory=list)
     robots: int = 0
     robots_fps: list[list[float]] = field(default_factory=list)  # per run, per robot
+    # The mapper on CPU 0 alone (embedded, or the server with the robot client on CPU 1)
+    pinned_embedded_fps: list[float] = field(default_factory=list)
+    pinned_grpc_fps: list[float] = field(default_factory=list)
 
     @property
     def median_fps(self) -> float:
@@ -64,6 +72,16 @@ class MapperBenchmarkResult:
                 "grpc_slower_percent": 100.0
                 * (1 - statistics.median(self.grpc_fps) / self.median_fps),
                 "median_robot_fps": statistics.median(f for run in self.robots_fps for f in run),
+                "median_grpc_server_cpu_ms": statistics.median(self.grpc_server_cpu_ms),
+                "median_grpc_client_cpu_ms": statistics.median(self.grpc_client_cpu_ms),
+            }
+        if self.pinned_grpc_fps:
+            pinned_embedded = statistics.median(self.pinned_embedded_fps)
+            pinned_grpc = statistics.median(self.pinned_grpc_fps)
+            extra |= {
+                "median_pinned_embedded_fps": pinned_embedded,
+                "median_pinned_grpc_fps": pinned_grpc,
+                "pinned_grpc_slower_percent": 100.0 * (1 - pinned_grpc / pinned_embedded),
             }
         return (
             asdict(self)
@@ -100,24 +118,45 @@ class MapperBenchmark:
         result = MapperBenchmarkResult(
             str(self.dataset), len(sequence), f"{camera.width}x{camera.height}"
         )
-        server = None
+        server = pinned_server = None
         if self.grpc:
             from fruitmap.rpc.local_server import LocalServer
 
             server = LocalServer("mapper", ["--completer", "none"]).start()
             result.robots = self.robots
+            if _can_pin():
+                pinned_server = LocalServer("mapper", ["--completer", "none"], cpus={MAPPER_CPU})
+                pinned_server.start()
         try:
             for repeat in range(self.repeats):
                 result.runs.append(self._ingest(sequence))
                 result.open3d_floor_fps.append(self._open3d_floor(sequence))
                 if server is not None:
+                    server_cpu, client_cpu = server.cpu_s(), _process_cpu_s()
                     result.grpc_fps += self._streamed(server.address, [f"r{repeat}"])
+                    frames = result.frames
+                    result.grpc_server_cpu_ms.append(1e3 * (server.cpu_s() - server_cpu) / frames)
+                    result.grpc_client_cpu_ms.append(1e3 * (_process_cpu_s() - client_cpu) / frames)
                     sessions = [f"r{repeat}-{k}" for k in range(self.robots)]
                     result.robots_fps.append(self._streamed(server.address, sessions))
+                if pinned_server is not None:
+                    self._pinned(result, pinned_server.address, f"pinned-{repeat}")
         finally:
-            if server is not None:
-                server.stop()
+            for each in (server, pinned_server):
+                if each is not None:
+                    each.stop()
         return result
+
+    def _pinned(self, result: MapperBenchmarkResult, address: str, session_id: str) -> None:
+        """The embedded mapper alone on MAPPER_CPU, then the pinned server there with the
+        robot client on CLIENT_CPU (fruitmap.evaluation.pinned_ingest)."""
+        from fruitmap.evaluation.pinned_ingest import run_pinned
+
+        dataset = str(self.dataset)
+        embedded = run_pinned({MAPPER_CPU}, "embedded", dataset)
+        streamed = run_pinned({CLIENT_CPU}, "stream", dataset, address, session_id)
+        result.pinned_embedded_fps.append(embedded["fps"])
+        result.pinned_grpc_fps.append(streamed["fps"])
 
     def _streamed(self, address: str, session_ids: list[str]) -> list[float]:
         """Frames per second of each session, all streaming the sequence at once."""
@@ -128,7 +167,7 @@ class MapperBenchmark:
         from fruitmap.sequence import Sequence
 
         camera = Sequence(self.dataset).camera
-        frames = sequence_frames(self.dataset)
+        frames = sequence_frames(self.dataset, requests=True)
         fps: dict[str, float] = {}
 
         def robot(session_id: str) -> None:
@@ -156,6 +195,7 @@ class MapperBenchmark:
 
         mapper = Mapper(self.settings)
         steps = dict.fromkeys(STEPS, 0.0)
+        cpu = _process_cpu_s()
         start = time.perf_counter()
         for frame, decode_s in read_frames(sequence):
             steps["decode"] += decode_s
@@ -163,11 +203,13 @@ class MapperBenchmark:
             for step in STEPS[1:]:
                 steps[step] += report.timings_s[step]
         elapsed = time.perf_counter() - start
+        cpu = _process_cpu_s() - cpu
         fruits = mapper.fruits()
         row_length = float(np.ptp(sequence.T_world_camera[:, 0, 3])) or 1.0
         memory = [s.volume.memory_bytes() for s in fruits]
         return IngestRun(
             fps=len(sequence) / elapsed,
+            cpu_ms_per_frame=1e3 * cpu / len(sequence),
             step_ms={k: 1000.0 * v / len(sequence) for k, v in steps.items()},
             fruits=len(fruits),
             fruit_submap_mb=float(np.mean(memory)) / 1e6 if memory else 0.0,
@@ -194,6 +236,17 @@ class MapperBenchmark:
             blocks = grid.compute_unique_block_coordinates(depth, K, extrinsic, 1.0, 1.3, 3.0)
             grid.integrate(blocks, depth, K, extrinsic, 1.0, 1.3, 3.0)
         return len(depths) / (time.perf_counter() - start)
+
+
+MAPPER_CPU, CLIENT_CPU = 0, 1
+
+
+def _can_pin() -> bool:
+    return hasattr(os, "sched_setaffinity") and {MAPPER_CPU, CLIENT_CPU} <= os.sched_getaffinity(0)
+
+
+def _process_cpu_s() -> float:
+    return time.process_time()  # all threads of this process, at the clock's resolution
 
 
 def markdown(result: MapperBenchmarkResult) -> str:
@@ -224,5 +277,22 @@ def markdown(result: MapperBenchmarkResult) -> str:
             f"| {result.median_fps:.1f} | {document['median_grpc_fps']:.1f} | "
             f"{document['grpc_slower_percent']:.1f} % | {statistics.median(per_robot):.1f} "
             f"({min(per_robot):.1f}-{max(per_robot):.1f}) |",
+            "",
+            "| CPU ms per frame: embedded (all threads) | mapper server process | robot client |",
+            "|---|---|---|",
+            f"| {statistics.median(r.cpu_ms_per_frame for r in runs):.1f} | "
+            f"{document['median_grpc_server_cpu_ms']:.1f} | "
+            f"{document['median_grpc_client_cpu_ms']:.1f} |",
+        ]
+    if result.pinned_grpc_fps:
+        document = result.to_dict()
+        lines += [
+            "",
+            "| mapper alone on CPU 0: embedded fps | server on CPU 0, robot client on CPU 1, fps "
+            "| slower |",
+            "|---|---|---|",
+            f"| {document['median_pinned_embedded_fps']:.1f} | "
+            f"{document['median_pinned_grpc_fps']:.1f} | "
+            f"{document['pinned_grpc_slower_percent']:.1f} % |",
         ]
     return "\n".join(lines) + "\n"

@@ -15,6 +15,7 @@ from pathlib import Path
 from fruitmap.completer.types import CompletionInput
 from fruitmap.errors import FruitmapError
 from fruitmap.evaluation.oracle_observations import fruit_views, gather_points
+from fruitmap.geometry.fruit_size import size_json
 from fruitmap.run_results import FruitRecord, write_run_results
 
 MIN_POINTS = 50  # fewer oracle points than this: the fruit is not completed
@@ -57,6 +58,7 @@ def run_oracle(dataset: str | Path, out_dir: str | Path, completer) -> dict:
                     "status_message": result.status_message,
                     "observed_fraction": result.observed_fraction,
                     "contradicted_fraction": result.contradicted_fraction,
+                    "size": size_json(result.size),
                 },
             )
         )

@@ -52,10 +52,11 @@ class FitProtocol:
 
 
 def mesh_resolution_m(prior: ShapePrior) -> float:
-    """The species' mesh resolution, or R / 40 for a prior of a species fruitmap does not know."""
+    """The species' mesh resolution (the prior's definition, else the shipped one), or R / 40
+    for an older prior file of a species fruitmap does not know."""
     from fruitmap.species import SPECIES
 
-    info = SPECIES.get(prior.species)
+    info = getattr(prior, "definition", None) or SPECIES.get(prior.species)
     return info.mesh_resolution_m if info else prior.radius_bound_m / 40.0
 
 

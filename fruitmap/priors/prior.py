@@ -15,6 +15,10 @@ lists, dicts and None, so that `torch.load(weights_only=True)` can read it witho
     radius_bound_m    float
     training          dict: shapes, source, samples_per_shape, epochs, final_loss, seed,
                       duration_s, ...
+    species_definition  optional dict, the species definition the prior was trained with
+                      (fruitmap.species_definition; its `name` is `species`, its radius bound
+                      and clamp distance the file's). Files without one (older ones) take the
+                      shipped definition of `species`, if there is one.
 """
 
 from __future__ import annotations
@@ -26,6 +30,7 @@ from typing import Any
 import numpy as np
 
 from fruitmap.errors import InvalidArgumentError, NotFoundError
+from fruitmap.species_definition import SpeciesDefinition, parse_definition
 
 FORMAT_NAME = "fruitmap-shape-prior"
 FORMAT_VERSION = 1
@@ -59,6 +64,9 @@ class ShapePrior:
     training: dict = field(default_factory=dict)
     format_version: int = FORMAT_VERSION
     training_latents: np.ndarray | None = None
+    # The species' constants; None for a file of a species with neither an embedded nor a
+    # shipped definition (see definition_of).
+    definition: SpeciesDefinition | None = None
 
     @property
     def latent_size(self) -> int:
@@ -91,6 +99,9 @@ class ShapePrior:
             "radius_bound_m": float(self.radius_bound_m),
             "training": dict(self.training),
         }
+        if self.definition is not None:
+            check_definition_matches(self.definition, self, str(path))
+            payload["species_definition"] = self.definition.document()
         torch.save(payload, path)
         return path
 
@@ -150,6 +161,7 @@ class ShapePrior:
                 reason="BAD_PRIOR_FILE",
             )
         latents = payload.get("training_latents")
+        definition = _definition_in(payload, path)
         return cls(
             species=str(payload["species"]),
             decoder=decoder,
@@ -161,7 +173,60 @@ class ShapePrior:
             training=dict(payload["training"]),
             format_version=int(version),
             training_latents=None if latents is None else latents.float().numpy(),
+            definition=definition,
         )
+
+
+def _definition_in(payload: dict, path: Path) -> SpeciesDefinition | None:
+    """The file's own species definition, else the shipped one of its species (or None)."""
+    from fruitmap.species import SPECIES
+
+    species = str(payload["species"])
+    embedded = payload.get("species_definition")
+    if embedded is None:
+        return SPECIES.get(species)
+    definition = parse_definition(embedded, source=f"prior file {path}")
+    check_definition_matches(definition, payload, str(path))
+    return definition
+
+
+def check_definition_matches(definition: SpeciesDefinition, prior, where: str) -> None:
+    """PRIOR_SPECIES_MISMATCH unless `definition` is the one of `prior` (a ShapePrior or a
+    prior file's payload): the same species, radius bound and clamp distance."""
+    get = prior.get if isinstance(prior, dict) else lambda key: getattr(prior, key)
+    checks = (
+        ("species", definition.name, str(get("species"))),
+        ("radius_bound_m", definition.radius_bound_m, float(get("radius_bound_m"))),
+        ("clamp_distance_m", definition.clamp_distance_m, float(get("clamp_distance_m"))),
+    )
+    for name, in_definition, in_prior in checks:
+        if in_definition != in_prior:
+            raise InvalidArgumentError(
+                f"{where}: the species definition says {name} {in_definition!r}, the prior "
+                f"{in_prior!r}",
+                reason="PRIOR_SPECIES_MISMATCH",
+                metadata={"field": name},
+            )
+
+
+def definition_of(prior) -> SpeciesDefinition:
+    """The species definition a completion with `prior` uses: the prior's own, else the
+    shipped one of its species (NotFoundError UNKNOWN_SPECIES when there is none)."""
+    from fruitmap.species import species_info
+
+    definition = getattr(prior, "definition", None)
+    return definition if definition is not None else species_info(prior.species)
+
+
+def check_species(prior: ShapePrior, species: str, where: str) -> ShapePrior:
+    """`prior`, or PRIOR_SPECIES_MISMATCH when it is not a prior of `species`."""
+    if prior.species != species:
+        raise InvalidArgumentError(
+            f"{where} is a {prior.species} prior, not a {species} one",
+            reason="PRIOR_SPECIES_MISMATCH",
+            metadata={"prior_species": prior.species, "requested_species": species},
+        )
+    return prior
 
 
 def shipped_priors() -> dict[str, Path]:

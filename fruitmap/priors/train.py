@@ -23,7 +23,8 @@ import trimesh
 
 from fruitmap.errors import InvalidArgumentError
 from fruitmap.priors.prior import ShapePrior
-from fruitmap.species import species_info
+from fruitmap.species import SPECIES
+from fruitmap.species_definition import SpeciesDefinition
 
 LOG = logging.getLogger(__name__)
 
@@ -93,13 +94,15 @@ def train_prior(
     on_epoch: Callable[[int, float], None] | None = None,
     radius_bound_m: float | None = None,
     clamp_distance_m: float | None = None,
+    definition: SpeciesDefinition | None = None,
 ) -> ShapePrior:
     """Train a prior of `species` on `meshes` (object frame, metres, watertight).
 
     `source` describes the training set for the file's metadata (e.g. "procedural sweet_pepper
-    seeds 0..119"). `on_epoch(epoch, mean_loss)` is called after every epoch. The radius bound
-    and clamp distance default to the species' constants; a species fruitmap does not know (a
-    prior trained from user scans) needs both.
+    seeds 0..119"). `on_epoch(epoch, mean_loss)` is called after every epoch. `definition` (the
+    species' constants, stored in the prior file) defaults to the shipped one of `species`;
+    `radius_bound_m` and `clamp_distance_m` override its values. Without a definition (a
+    species fruitmap does not ship) both are needed, and the prior carries no definition.
     """
     import torch
     from tqdm import tqdm
@@ -109,10 +112,9 @@ def train_prior(
 
     checked_device(device)
     config = config or TrainingConfig()
-    if radius_bound_m is None or clamp_distance_m is None:
-        info = species_info(species)
-        radius_bound_m = radius_bound_m or info.radius_bound_m
-        clamp_distance_m = clamp_distance_m or info.clamp_distance_m
+    definition = _training_definition(species, definition, radius_bound_m, clamp_distance_m)
+    if definition is not None:
+        radius_bound_m, clamp_distance_m = definition.radius_bound_m, definition.clamp_distance_m
     if len(meshes) == 0:
         raise InvalidArgumentError("training needs at least one mesh", reason="NO_TRAINING_SHAPES")
     if config.epochs < 1 or config.points_per_shape < 1 or config.shapes_per_batch < 1:
@@ -230,4 +232,30 @@ def train_prior(
         architecture=decoder.architecture,
         training=training,
         training_latents=latents.astype(np.float32),
+        definition=definition,
     )
+
+
+def _training_definition(
+    species: str,
+    definition: SpeciesDefinition | None,
+    radius_bound_m: float | None,
+    clamp_distance_m: float | None,
+) -> SpeciesDefinition | None:
+    """The definition the prior is trained with and carries: `definition` or the shipped one,
+    with the given radius bound and clamp distance (validated again); None when the species
+    has neither and both values are given."""
+    from fruitmap.species import species_info
+
+    if definition is None:
+        if species not in SPECIES and radius_bound_m and clamp_distance_m:
+            return None
+        definition = species_info(species)  # NotFoundError names the known species
+    elif definition.name != species:
+        raise InvalidArgumentError(
+            f"the species definition is of {definition.name!r}, the prior is of {species!r}",
+            reason="PRIOR_SPECIES_MISMATCH",
+        )
+    overrides = {"radius_bound_m": radius_bound_m, "clamp_distance_m": clamp_distance_m}
+    overrides = {k: float(v) for k, v in overrides.items() if v}
+    return definition.with_values(**overrides) if overrides else definition

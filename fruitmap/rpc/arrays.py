@@ -12,7 +12,8 @@ import cv2
 import numpy as np
 
 from fruitmap.errors import InvalidArgumentError
-from fruitmap.rpc.image_header import encoded_image_size
+from fruitmap.rpc.image_header import PNG_SIGNATURE, encoded_image_size
+from fruitmap.rpc.png_structure import check_png
 from fruitmap.v1 import common_pb2
 
 # Largest image accepted (4096 x 4096): above a 4K camera's full frame, far above the fruit
@@ -122,9 +123,10 @@ def image_size_from_proto(message: common_pb2.Image, field: str) -> tuple[int, i
             )
         size = shape[:2]
     elif message.encoding in (common_pb2.IMAGE_ENCODING_PNG, common_pb2.IMAGE_ENCODING_JPEG):
-        if not message.encoded:
+        data = message.encoded  # each read of a bytes field copies it: read once
+        if not data:
             raise InvalidArgumentError(f"{field}: encoded image is empty", reason="BAD_IMAGE")
-        size = encoded_image_size(message.encoded)
+        size = encoded_image_size(data)
         if size is None or min(size) <= 0:
             raise InvalidArgumentError(
                 f"{field}: bytes are not a PNG or JPEG image with a valid header",
@@ -142,16 +144,24 @@ def image_size_from_proto(message: common_pb2.Image, field: str) -> tuple[int, i
     return height, width
 
 
-def image_from_proto(message: common_pb2.Image, field: str) -> np.ndarray:
+def image_from_proto(
+    message: common_pb2.Image, field: str, *, check_png_data: bool = True
+) -> np.ndarray:
     """Decodes an Image message to H x W (or H x W x 3 RGB) keeping its bit depth.
 
     The size is checked from the header first (image_size_from_proto), so an image that would
-    decode to more than MAX_IMAGE_PIXELS is refused before any allocation.
+    decode to more than MAX_IMAGE_PIXELS is refused before any allocation. A PNG's structure is
+    checked before OpenCV sees it (fruitmap.rpc.png_structure), its compressed data too unless
+    `check_png_data` is False (the mapper's frames: that check costs as much again as decoding).
     """
     image_size_from_proto(message, field)  # also rejects an unspecified encoding
     if message.encoding == common_pb2.IMAGE_ENCODING_RAW:
         return ndarray_from_proto(message.raw, f"{field}.raw")
-    buffer = np.frombuffer(message.encoded, dtype=np.uint8)  # PNG or JPEG
+    encoded = message.encoded
+    if encoded.startswith(PNG_SIGNATURE):
+        # a broken PNG would make libpng print a line to stderr, past our log's rate limit
+        check_png(encoded, field, image_data=check_png_data)
+    buffer = np.frombuffer(encoded, dtype=np.uint8)  # PNG or JPEG
     image = cv2.imdecode(buffer, cv2.IMREAD_UNCHANGED)
     if image is None:
         raise InvalidArgumentError(f"{field}: bytes are not a decodable image", reason="BAD_IMAGE")

@@ -2,19 +2,28 @@
 
 from __future__ import annotations
 
-import grpc
+from fruitmap.rpc.client_security import ClientSecurity
 
 MiB = 1024 * 1024
 
 
 class ChannelClient:
     """Opens `target` with send and receive limits of `max_message_mib` (the servers' default
-    is 64 MiB too) plus `options`; a context manager that closes the channel."""
+    is 64 MiB too) plus `options`, with the TLS and token of `security` (default:
+    plaintext, no token); a context manager that closes the channel."""
 
-    def __init__(self, target: str, *, max_message_mib: float = 64.0, options=()):
+    def __init__(
+        self,
+        target: str,
+        *,
+        max_message_mib: float = 64.0,
+        options=(),
+        security: ClientSecurity | None = None,
+    ):
         limit = int(max_message_mib * MiB)
         self.target = target
-        self._channel = grpc.insecure_channel(
+        self.security = security or ClientSecurity()
+        self._channel = self.security.open_channel(
             target,
             options=[
                 ("grpc.max_receive_message_length", limit),

@@ -38,12 +38,14 @@ class LocalServer:
         port: int | None = None,
         env: dict[str, str] | None = None,
         startup_timeout_s: float = 120.0,
+        cpus: set[int] | None = None,
     ):
         self.service = service
         self.args = list(args)
         self.port = port or free_port()
         self.env = {**os.environ, **(env or {})}
         self.startup_timeout_s = startup_timeout_s
+        self.cpus = cpus  # the CPUs the process may run on (Linux affinity); None: any
         self._process: subprocess.Popen | None = None
         self._log = Path(tempfile.mkstemp(prefix=f"fruitmap-{service}-", suffix=".log")[1])
 
@@ -62,8 +64,9 @@ class LocalServer:
             command += ["--drain-s", "0"]  # local servers stop at once unless asked to drain
         command += self.args
         with open(self._log, "a") as log:
+            pin = None if self.cpus is None else (lambda: os.sched_setaffinity(0, self.cpus))
             self._process = subprocess.Popen(
-                command, stdout=log, stderr=subprocess.STDOUT, env=self.env
+                command, stdout=log, stderr=subprocess.STDOUT, env=self.env, preexec_fn=pin
             )
         if wait:
             self.wait_serving()
@@ -94,6 +97,12 @@ class LocalServer:
     @property
     def running(self) -> bool:
         return self._process is not None and self._process.poll() is None
+
+    def cpu_s(self) -> float:
+        """CPU seconds (user + system) the server process has used so far (Linux)."""
+        assert self._process is not None, "not started"
+        fields = Path(f"/proc/{self._process.pid}/stat").read_text().rsplit(")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
     def kill(self) -> None:
         """SIGKILL: the process dies at once, as in a crash."""

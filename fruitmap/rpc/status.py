@@ -19,6 +19,7 @@ from google.rpc import code_pb2, error_details_pb2, status_pb2
 from grpc_status import rpc_status
 
 from fruitmap import errors
+from fruitmap.rpc import request_id
 
 ERROR_DOMAIN = "fruitmap.v1"
 
@@ -48,6 +49,7 @@ STATUS_BY_ERROR: list[tuple[type[errors.FruitmapError], grpc.StatusCode]] = [
     (errors.FailedPreconditionError, grpc.StatusCode.FAILED_PRECONDITION),
     (errors.ResourceExhaustedError, grpc.StatusCode.RESOURCE_EXHAUSTED),
     (errors.UnavailableError, grpc.StatusCode.UNAVAILABLE),
+    (errors.UnauthenticatedError, grpc.StatusCode.UNAUTHENTICATED),
     (errors.DeadlineExceededError, grpc.StatusCode.DEADLINE_EXCEEDED),
     (errors.CancelledError, grpc.StatusCode.CANCELLED),
     # A fit that cannot produce a result is a property of the data sent, not a server fault.
@@ -139,7 +141,15 @@ class _RejectionLog:
             self._written += 1
             dropped, self._dropped = self._dropped, 0
         more = f" ({dropped} similar lines dropped)" if dropped else ""
-        _log.info("%s: %s [%s]%s", method, clip(error.message, MAX_LOG_CHARS), error.reason, more)
+        # Named on the record: both log formats (fruitmap.log_format) write it.
+        _log.info(
+            "%s: %s [%s]%s",
+            method,
+            clip(error.message, MAX_LOG_CHARS),
+            error.reason,
+            more,
+            extra={"request_id": request_id.current()},
+        )
 
 
 _rejections = _RejectionLog()

@@ -106,7 +106,7 @@ class Mesh(_message.Message):
     def __init__(self, vertices: _Optional[_Union[NDArray, _Mapping]] = ..., faces: _Optional[_Union[NDArray, _Mapping]] = ..., ply: _Optional[bytes] = ...) -> None: ...
 
 class PriorInfo(_message.Message):
-    __slots__ = ("species", "architecture", "latent_size", "clamp_distance_m", "radius_bound_m", "training_shapes", "training_set", "format_version")
+    __slots__ = ("species", "architecture", "latent_size", "clamp_distance_m", "radius_bound_m", "training_shapes", "training_set", "format_version", "species_definition_json")
     SPECIES_FIELD_NUMBER: _ClassVar[int]
     ARCHITECTURE_FIELD_NUMBER: _ClassVar[int]
     LATENT_SIZE_FIELD_NUMBER: _ClassVar[int]
@@ -115,6 +115,7 @@ class PriorInfo(_message.Message):
     TRAINING_SHAPES_FIELD_NUMBER: _ClassVar[int]
     TRAINING_SET_FIELD_NUMBER: _ClassVar[int]
     FORMAT_VERSION_FIELD_NUMBER: _ClassVar[int]
+    SPECIES_DEFINITION_JSON_FIELD_NUMBER: _ClassVar[int]
     species: str
     architecture: str
     latent_size: int
@@ -123,4 +124,31 @@ class PriorInfo(_message.Message):
     training_shapes: int
     training_set: str
     format_version: int
-    def __init__(self, species: _Optional[str] = ..., architecture: _Optional[str] = ..., latent_size: _Optional[int] = ..., clamp_distance_m: _Optional[float] = ..., radius_bound_m: _Optional[float] = ..., training_shapes: _Optional[int] = ..., training_set: _Optional[str] = ..., format_version: _Optional[int] = ...) -> None: ...
+    species_definition_json: str
+    def __init__(self, species: _Optional[str] = ..., architecture: _Optional[str] = ..., latent_size: _Optional[int] = ..., clamp_distance_m: _Optional[float] = ..., radius_bound_m: _Optional[float] = ..., training_shapes: _Optional[int] = ..., training_set: _Optional[str] = ..., format_version: _Optional[int] = ..., species_definition_json: _Optional[str] = ...) -> None: ...
+
+class DiameterRange(_message.Message):
+    __slots__ = ("min", "max", "fits")
+    MIN_FIELD_NUMBER: _ClassVar[int]
+    MAX_FIELD_NUMBER: _ClassVar[int]
+    FITS_FIELD_NUMBER: _ClassVar[int]
+    min: float
+    max: float
+    fits: int
+    def __init__(self, min: _Optional[float] = ..., max: _Optional[float] = ..., fits: _Optional[int] = ...) -> None: ...
+
+class FruitSize(_message.Message):
+    __slots__ = ("height_m", "equatorial_diameter_m", "volume_m3", "volume_watertight", "mass_kg", "diameter_range_m")
+    HEIGHT_M_FIELD_NUMBER: _ClassVar[int]
+    EQUATORIAL_DIAMETER_M_FIELD_NUMBER: _ClassVar[int]
+    VOLUME_M3_FIELD_NUMBER: _ClassVar[int]
+    VOLUME_WATERTIGHT_FIELD_NUMBER: _ClassVar[int]
+    MASS_KG_FIELD_NUMBER: _ClassVar[int]
+    DIAMETER_RANGE_M_FIELD_NUMBER: _ClassVar[int]
+    height_m: float
+    equatorial_diameter_m: float
+    volume_m3: float
+    volume_watertight: bool
+    mass_kg: float
+    diameter_range_m: DiameterRange
+    def __init__(self, height_m: _Optional[float] = ..., equatorial_diameter_m: _Optional[float] = ..., volume_m3: _Optional[float] = ..., volume_watertight: _Optional[bool] = ..., mass_kg: _Optional[float] = ..., diameter_range_m: _Optional[_Union[DiameterRange, _Mapping]] = ...) -> None: ...

@@ -114,7 +114,7 @@ class Timings(_message.Message):
     def __init__(self, total_s: _Optional[float] = ..., initialise_s: _Optional[float] = ..., optimise_s: _Optional[float] = ..., mesh_s: _Optional[float] = ...) -> None: ...
 
 class CompleteResponse(_message.Message):
-    __slots__ = ("request_id", "species", "t_world_object", "scale", "latent", "mesh", "status", "status_message", "iterations", "converged", "term_costs", "cost_history", "timings", "observed_fraction", "contradicted_fraction", "points_contradicted_fraction")
+    __slots__ = ("request_id", "species", "t_world_object", "scale", "latent", "mesh", "status", "status_message", "iterations", "converged", "term_costs", "cost_history", "timings", "observed_fraction", "contradicted_fraction", "points_contradicted_fraction", "size")
     class TermCostsEntry(_message.Message):
         __slots__ = ("key", "value")
         KEY_FIELD_NUMBER: _ClassVar[int]
@@ -138,6 +138,7 @@ class CompleteResponse(_message.Message):
     OBSERVED_FRACTION_FIELD_NUMBER: _ClassVar[int]
     CONTRADICTED_FRACTION_FIELD_NUMBER: _ClassVar[int]
     POINTS_CONTRADICTED_FRACTION_FIELD_NUMBER: _ClassVar[int]
+    SIZE_FIELD_NUMBER: _ClassVar[int]
     request_id: str
     species: str
     t_world_object: _common_pb2.Sim3
@@ -154,7 +155,8 @@ class CompleteResponse(_message.Message):
     observed_fraction: float
     contradicted_fraction: float
     points_contradicted_fraction: float
-    def __init__(self, request_id: _Optional[str] = ..., species: _Optional[str] = ..., t_world_object: _Optional[_Union[_common_pb2.Sim3, _Mapping]] = ..., scale: _Optional[float] = ..., latent: _Optional[_Iterable[float]] = ..., mesh: _Optional[_Union[_common_pb2.Mesh, _Mapping]] = ..., status: _Optional[_Union[CompletionStatus, str]] = ..., status_message: _Optional[str] = ..., iterations: _Optional[int] = ..., converged: _Optional[bool] = ..., term_costs: _Optional[_Mapping[str, float]] = ..., cost_history: _Optional[_Iterable[float]] = ..., timings: _Optional[_Union[Timings, _Mapping]] = ..., observed_fraction: _Optional[float] = ..., contradicted_fraction: _Optional[float] = ..., points_contradicted_fraction: _Optional[float] = ...) -> None: ...
+    size: _common_pb2.FruitSize
+    def __init__(self, request_id: _Optional[str] = ..., species: _Optional[str] = ..., t_world_object: _Optional[_Union[_common_pb2.Sim3, _Mapping]] = ..., scale: _Optional[float] = ..., latent: _Optional[_Iterable[float]] = ..., mesh: _Optional[_Union[_common_pb2.Mesh, _Mapping]] = ..., status: _Optional[_Union[CompletionStatus, str]] = ..., status_message: _Optional[str] = ..., iterations: _Optional[int] = ..., converged: _Optional[bool] = ..., term_costs: _Optional[_Mapping[str, float]] = ..., cost_history: _Optional[_Iterable[float]] = ..., timings: _Optional[_Union[Timings, _Mapping]] = ..., observed_fraction: _Optional[float] = ..., contradicted_fraction: _Optional[float] = ..., points_contradicted_fraction: _Optional[float] = ..., size: _Optional[_Union[_common_pb2.FruitSize, _Mapping]] = ...) -> None: ...
 
 class ListPriorsRequest(_message.Message):
     __slots__ = ()

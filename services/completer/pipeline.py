@@ -34,6 +34,7 @@ from fruitmap.completer.regulariser import LatentBlock
 from fruitmap.completer.rendering import RenderBlock, sample_rays
 from fruitmap.completer.residual_block import FitState
 from fruitmap.completer.residuals_surface import SurfaceBlock
+from fruitmap.completer.size_spread import COARSE_FACTOR, RestartFits, diameter_range
 from fruitmap.completer.types import (
     CompletionInput,
     CompletionParams,
@@ -45,16 +46,18 @@ from fruitmap.completer.view_agreement import contradicted_fraction
 from fruitmap.completer.view_consistency import contradicted_points
 from fruitmap.errors import FittingError
 from fruitmap.geometry import sim3
+from fruitmap.geometry.fruit_size import FruitSize, equatorial_diameter, fruit_size
+from fruitmap.priors.prior import definition_of
 from fruitmap.species import species_info
 
 # A few hundred points are enough to rank the rotation hypotheses.
 HYPOTHESIS_POINTS = 500
 # The admissible region of the solver (decision 017): scale within the plausible range widened
-# by these factors, centre within ADMISSIBLE_REACH x R s of the initial centre, and at least
-# ADMISSIBLE_INSIDE of the probe points inside the mean shape still inside the shape. Without it
-# a points-only fit of a shell seen from one side can run away (scale -> large, the surface
-# flattening onto the points), and a weak prior can step to a latent without any surface.
-ADMISSIBLE_SCALE_FACTORS = (0.75, 1.25)
+# by the species' admissible_scale_factors (fruitmap.species_definition; 0.75, 1.25), centre
+# within ADMISSIBLE_REACH x R s of the initial centre, and at least ADMISSIBLE_INSIDE of the
+# probe points inside the mean shape still inside the shape. Without it a points-only fit of a
+# shell seen from one side can run away (scale -> large, the surface flattening onto the
+# points), and a weak prior can step to a latent without any surface.
 ADMISSIBLE_REACH = 0.75
 ADMISSIBLE_INSIDE = 0.25
 # Beyond this many mean-shape radii the SDF is > 1 cm = 10 sigma for any plausible latent: free
@@ -88,12 +91,15 @@ def complete(
         )
 
 
-def resolved_params(species: str, params: CompletionParams) -> CompletionParams:
+def resolved_params(
+    species: str, params: CompletionParams, definition: Any = None
+) -> CompletionParams:
     """The parameters a completion of `species` uses: the fields `params` sets, over the
-    species' own settings, over the defaults."""
+    species' own settings (`definition`'s, default the shipped one), over the defaults."""
     # Both sides were validated when they were made; a copy keeps what a diagnostic may set
     # in-process below the API's range (e.g. max_iterations=0 in the tests).
-    return species_info(species).completer_defaults.model_copy(update=params.overrides())
+    defaults = (definition or species_info(species)).completer_defaults
+    return defaults.model_copy(update=params.overrides())
 
 
 def rotation_start_poses(inp: CompletionInput, prior, count: int) -> list[np.ndarray]:
@@ -134,19 +140,27 @@ class _Fruit:
     decoder: Any
     params: CompletionParams
     rng: np.random.Generator
+    definition: Any  # fruitmap.species_definition.SpeciesDefinition, the prior's
 
     @classmethod
     def of(cls, inp: CompletionInput, prior, device: str | None) -> _Fruit:
         """The completion of `inp` with `prior`, its decoder moved to `device` (None: left)."""
-        params = resolved_params(inp.species, inp.params)
+        definition = definition_of(prior)
+        params = resolved_params(inp.species, inp.params, definition)
         decoder = prior.decoder if device is None else _decoder_on(prior, device)
-        return cls(inp.species, prior, decoder, params, np.random.default_rng(params.seed))
+        rng = np.random.default_rng(params.seed)
+        return cls(inp.species, prior, decoder, params, rng, definition)
 
     @cached_property
     def bounds(self) -> plausibility.PlausibilityBounds:
         """The species' plausible scale and tilt under this prior (decision 017)."""
-        height_range_m = species_info(self.species).height_range_m
-        return plausibility.bounds_for(height_range_m, mean_shape_extent(self.prior).height_m)
+        return plausibility.bounds_for(
+            self.definition.height_range_m,
+            mean_shape_extent(self.prior).height_m,
+            scale_factors=self.definition.plausible_scale_factors,
+            admissible_scale_factors=self.definition.admissible_scale_factors,
+            max_tilt_deg=self.definition.max_tilt_deg,
+        )
 
 
 @dataclass
@@ -203,16 +217,22 @@ def _complete(
         mesh = _mesh(fruit, fit.state, initial.guess)
     with timer.step("restarts"):
         restarts_allowed = start is None
-        fit, mesh, restart_note = _restart(solver, fit, mesh, fruit, initial, restarts_allowed)
+        fit, mesh, restart_note, restarts = _restart(
+            solver, fit, mesh, fruit, initial, restarts_allowed
+        )
     with timer.step("check"):
         contradicted = contradicted_fraction(mesh.vertices_world, inp.views)
+    with timer.step("size"):
+        size = _size(fruit, fit, mesh, restarts, stop_check)
     status, message = _status(
         fit, fruit, contradicted, initial.points_contradicted, refit_note + restart_note
     )
-    return _result(inp, fit, mesh, status, message, timer, contradicted, initial)
+    return _result(inp, fit, mesh, status, message, timer, contradicted, initial, size)
 
 
-def _result(inp, fit, mesh: _Mesh, status, message: str, timer: StepTimer, contradicted, initial):
+def _result(
+    inp, fit, mesh: _Mesh, status, message: str, timer: StepTimer, contradicted, initial, size
+):
     seconds = timer.seconds
     T_world_object = fit.state.T_world_object
     scale, _, _ = sim3.split(T_world_object)
@@ -233,12 +253,14 @@ def _result(inp, fit, mesh: _Mesh, status, message: str, timer: StepTimer, contr
             "total_s": timer.total_s(),
             "initialise_s": seconds["initialise"],
             "optimise_s": seconds["fit"] + seconds["restarts"],  # the restarts' meshes included
-            "mesh_s": seconds["mesh"] + seconds["check"],
+            "mesh_s": seconds["mesh"] + seconds["check"] + seconds["size"],
             "per_iteration_s": seconds["fit"] / max(fit.iterations, 1),
+            "size_s": seconds["size"],  # the size, with the alternatives' coarse meshes
         },
         observed_fraction=mesh.observed_fraction,
         contradicted_fraction=contradicted,
         points_contradicted_fraction=initial.points_contradicted,
+        size=size,
     )
 
 
@@ -311,7 +333,7 @@ def _surface_points(points: np.ndarray, count: int, rng: np.random.Generator) ->
 def _admissible_region(decoder, guess: InitialGuess, prior, bounds):
     """The states the solver may visit (the region of ADMISSIBLE_* above)."""
     low, high = bounds.scale_range
-    widen_low, widen_high = ADMISSIBLE_SCALE_FACTORS
+    widen_low, widen_high = bounds.admissible_scale_factors
     scale0, _, _ = sim3.split(guess.T_world_object)
     centre0 = guess.T_world_object[:3, 3]
     reach = ADMISSIBLE_REACH * prior.radius_bound_m * scale0
@@ -468,13 +490,14 @@ def _mesh(fruit: _Fruit, state: FitState, guess: InitialGuess) -> _Mesh:
 
 def _restart(
     solver: _Solver, fit: lm.LmResult, mesh: _Mesh, fruit: _Fruit, initial: _Start, allowed: bool
-) -> tuple[lm.LmResult, _Mesh, str]:
+) -> tuple[lm.LmResult, _Mesh, str, RestartFits | None]:
     """A fit whose mesh the points mostly did not cover is refitted from several rotations, and
-    the lowest-cost plausible fit is kept and meshed (decision 012). Not for a given start."""
+    the lowest-cost plausible fit is kept and meshed (decision 012). Not for a given start.
+    Also returns every full fit (None without restarts) for the diameter range."""
     params, guess = fruit.params, initial.guess
     threshold = params.restart_below_coverage
     if not (allowed and params.restart_rotations > 0 and mesh.observed_fraction < threshold):
-        return fit, mesh, ""
+        return fit, mesh, "", None
     starts = _rotation_starts(
         guess, fruit.prior, params.restart_rotations, params.hypothesis_tilt_deg
     )
@@ -485,11 +508,18 @@ def _restart(
         f"from {len(starts)} rotations, kept "
         + ("the first fit" if kept == 0 else f"rotation {kept - 1} (0 = upright)")
     )
+    first_diameter_m = equatorial_diameter(mesh.vertices_world, fit.state.T_world_object)
+    restarts = RestartFits(candidates, kept, {0: first_diameter_m})
     if kept == 0:
-        return fit, mesh, note
+        return fit, mesh, note, restarts
     if solver.stop_check is not None:
         solver.stop_check()
-    return candidates[kept], _mesh(fruit, candidates[kept].state, guess), note
+    kept_fit = candidates[kept]
+    kept_mesh = _mesh(fruit, kept_fit.state, guess)
+    restarts.fine_diameters_m[kept] = equatorial_diameter(
+        kept_mesh.vertices_world, kept_fit.state.T_world_object
+    )
+    return kept_fit, kept_mesh, note, restarts
 
 
 def _lowest_cost_plausible(fits: list, bounds: plausibility.PlausibilityBounds) -> int:
@@ -498,6 +528,45 @@ def _lowest_cost_plausible(fits: list, bounds: plausibility.PlausibilityBounds) 
         i for i, fit in enumerate(fits) if not plausibility.check(fit.state.T_world_object, bounds)
     ]
     return min(plausible or range(len(fits)), key=lambda i: fits[i].cost)
+
+
+# ---------------------------------------------------------------- size
+
+
+def _size(
+    fruit: _Fruit, fit: lm.LmResult, mesh: _Mesh, restarts: RestartFits | None, stop_check
+) -> FruitSize:
+    """The kept mesh's size (fruitmap.geometry.fruit_size), with the species' density where
+    its definition has one, and the diameter range over the restarts' fits (size_spread.py)."""
+    prior, params = fruit.prior, fruit.params
+    # A finer grid than this only costs time; a coarser one no longer resolves a small fruit.
+    coarse_m = min(
+        COARSE_FACTOR * params.mesh_resolution_m,
+        max(params.mesh_resolution_m, prior.radius_bound_m / 10.0),
+    )
+
+    def coarse_diameter_m(state) -> float:
+        if stop_check is not None:
+            stop_check()
+        coarse = mesh_from_sdf(
+            fruit.decoder,
+            state.latent,
+            radius_m=prior.radius_bound_m,
+            clamp_m=prior.clamp_distance_m,
+            resolution_m=coarse_m,
+        )
+        vertices_world = sim3.act(state.T_world_object, np.asarray(coarse.vertices))
+        return equatorial_diameter(vertices_world, state.T_world_object)
+
+    spread = diameter_range(restarts, fruit.bounds, coarse_diameter_m)
+    density = fruit.definition.density_kg_m3
+    return fruit_size(
+        mesh.vertices_world,
+        mesh.faces,
+        fit.state.T_world_object,
+        density_kg_m3=density,
+        diameter_range=spread,
+    )
 
 
 # ---------------------------------------------------------------- check

@@ -22,12 +22,27 @@ from fruitmap.geometry import sim3
 class PlausibilityBounds:
     scale_range: tuple[float, float] = (0.5, 1.25)
     max_tilt_deg: float = 60.0
+    # The solver may go this much beyond scale_range (its admissible region, decision 017).
+    admissible_scale_factors: tuple[float, float] = (0.75, 1.25)
 
 
-def bounds_for(height_range_m: tuple[float, float], mean_height_m: float) -> PlausibilityBounds:
-    """Scale bounds from the species' height range against the prior's mean shape height."""
+def bounds_for(
+    height_range_m: tuple[float, float],
+    mean_height_m: float,
+    *,
+    scale_factors: tuple[float, float] = (0.85, 1.15),
+    admissible_scale_factors: tuple[float, float] = (0.75, 1.25),
+    max_tilt_deg: float = 60.0,
+) -> PlausibilityBounds:
+    """Scale bounds from the species' height range (widened by `scale_factors`) against the
+    prior's mean shape height; the other values are the species' (fruitmap.species_definition)."""
     low, high = height_range_m
-    return PlausibilityBounds(scale_range=(0.85 * low / mean_height_m, 1.15 * high / mean_height_m))
+    widen_low, widen_high = scale_factors
+    return PlausibilityBounds(
+        scale_range=(widen_low * low / mean_height_m, widen_high * high / mean_height_m),
+        max_tilt_deg=max_tilt_deg,
+        admissible_scale_factors=admissible_scale_factors,
+    )
 
 
 def tilt_deg(T_world_object: np.ndarray) -> float:

@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import logging
+from collections.abc import Iterable
+from pathlib import Path
 
-from fruitmap.errors import NotFoundError
+from fruitmap.errors import InvalidArgumentError, NotFoundError
 
 _log = logging.getLogger(__name__)
 
@@ -16,15 +18,31 @@ class PriorStore:
         self._priors = dict(priors)
 
     @classmethod
-    def load(cls, extra_files: list[str] = (), device: str = "cpu") -> PriorStore:
+    def load(
+        cls, extra_files: Iterable[str] = (), device: str = "cpu", priors_dir: str | Path = ""
+    ) -> PriorStore:
+        """The shipped priors, then every *.pt of `priors_dir`, then `extra_files`; a later
+        prior of a species replaces an earlier one (a user's prior beats the shipped one)."""
         from fruitmap.priors.prior import load_prior, shipped_priors
 
         priors = {}
         for name in shipped_priors():
             priors[name] = load_prior(name, device=device)
+        from_folder: dict[str, Path] = {}
+        for path in prior_files_in(priors_dir) if priors_dir else ():
+            prior = load_prior(path, device=device)
+            if prior.species in from_folder:  # which of the two to serve would be a guess
+                raise InvalidArgumentError(
+                    f"priors folder {path.parent}: {from_folder[prior.species].name} and "
+                    f"{path.name} are both {prior.species} priors; keep one",
+                    reason="DUPLICATE_PRIOR",
+                    metadata={"species": prior.species},
+                )
+            from_folder[prior.species] = path
+            priors[prior.species] = prior
         for path in extra_files:
             prior = load_prior(path, device=device)
-            priors[prior.species] = prior  # a user's prior replaces the shipped one
+            priors[prior.species] = prior
         _log.info("priors loaded: %s", ", ".join(sorted(priors)) or "none")
         return cls(priors)
 
@@ -32,12 +50,25 @@ class PriorStore:
         try:
             return self._priors[species]
         except KeyError:
-            known = ", ".join(sorted(self._priors)) or "none"
+            served = ", ".join(sorted(self._priors)) or "none"
             raise NotFoundError(
-                f"no prior for species {species!r}; this worker has: {known}",
+                f"no prior for species {species!r}; this worker serves: {served}",
                 reason="UNKNOWN_SPECIES",
-                metadata={"species": species},
+                metadata={"species": species, "served": served},
             ) from None
 
     def all(self) -> list:
         return [self._priors[name] for name in sorted(self._priors)]
+
+
+def prior_files_in(folder: str | Path) -> list[Path]:
+    """The prior files (*.pt, sorted) of `folder`; NotFoundError when it is not a folder."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise NotFoundError(
+            f"priors folder {folder}: no such folder", reason="PRIORS_DIR_NOT_FOUND"
+        )
+    files = sorted(folder.glob("*.pt"))
+    if not files:
+        _log.warning("priors folder %s holds no *.pt prior file", folder)
+    return files

@@ -83,7 +83,8 @@ def sample_rays(
         # The project's one pixel convention (integer pixel = centre), as the renderer and
         # every back-projection use it.
         directions.append(pixel_directions(np.asarray(view.K, dtype=np.float64), u, v))
-        depths.append(np.asarray(view.depth_m, dtype=np.float64)[v.astype(int), u.astype(int)])
+        # Index first, then widen: a float64 copy of a whole 4096 x 4096 crop is 128 MB.
+        depths.append(np.asarray(view.depth_m)[v.astype(int), u.astype(int)].astype(np.float64))
         foreground.append(np.arange(len(u)) < len(fg))
         view_index.append(np.full(len(u), len(poses)))
         poses.append(np.asarray(view.T_world_camera, dtype=np.float64))

@@ -7,7 +7,8 @@ whose message names the field (`views[2].mask`), so a caller can fix its request
 
     MISSING_SPECIES, TOO_FEW_POINTS, TOO_MANY_VIEWS, NON_FINITE, BAD_DTYPE, BAD_SHAPE,
     SIZE_MISMATCH, NOT_A_ROTATION, BAD_TRANSFORM, BAD_INTRINSICS, BAD_DEPTH, EMPTY_MASK,
-    BAD_IMAGE, BAD_ENCODING, BAD_PARAMETER, NOTHING_TO_FIT
+    BAD_IMAGE, BAD_ENCODING, BAD_PARAMETER, NOTHING_TO_FIT, REQUEST_TOO_LARGE
+    (request_memory.py), DEGENERATE_POINTS, POINTS_NOT_IN_VIEWS (point_geometry.py)
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import math
 
 import numpy as np
 
+from fruitmap.completer import point_geometry, request_memory
 from fruitmap.completer.parameters import CompletionParams, checked_params, parameter_type
 from fruitmap.completer.types import (
     CompletionInput,
@@ -26,6 +28,8 @@ from fruitmap.completer.types import (
 )
 from fruitmap.errors import InvalidArgumentError
 from fruitmap.rpc import arrays
+from fruitmap.rpc.fruit_size_codec import size_from_proto, size_to_proto
+from fruitmap.species import SPECIES
 from fruitmap.v1 import completer_pb2
 
 # Fewer points than this cannot constrain 7 pose + 32 shape unknowns robustly; a 3 mm fruit
@@ -229,11 +233,8 @@ def input_from_request(request) -> CompletionInput:
             "parameters",
         )
     # Sizes from the image headers first: nothing is decoded for a request that is too large.
-    pixels = sum(
-        math.prod(arrays.image_size_from_proto(getattr(view, image), f"views[{i}].{image}"))
-        for i, view in enumerate(request.views)
-        for image in ("depth", "mask")
-    )
+    memory = request_memory.estimate_from_request(request, points=len(points))
+    pixels = memory.pixels
     if pixels > MAX_REQUEST_PIXELS:
         raise _invalid(
             f"views: the depth and mask images hold {pixels} pixels in total, at most "
@@ -241,6 +242,7 @@ def input_from_request(request) -> CompletionInput:
             "IMAGE_TOO_LARGE",
             "views",
         )
+    request_memory.check(memory)
     views = [view_from_proto(view, f"views[{i}]") for i, view in enumerate(request.views)]
     if not params.use_surface_term and not views_used:
         raise _invalid(
@@ -249,6 +251,9 @@ def input_from_request(request) -> CompletionInput:
             "NOTHING_TO_FIT",
             "parameters",
         )
+    point_geometry.check_not_a_line(points)
+    if species in SPECIES:  # an unknown one is NOT_FOUND once the prior is looked up
+        point_geometry.check_views_see_points(points, views, SPECIES[species].radius_bound_m)
     return CompletionInput(species=species, points_world=points, views=views, params=params)
 
 
@@ -322,7 +327,7 @@ def response_from_result(
 ) -> completer_pb2.CompleteResponse:
     ply = mesh_ply_bytes(result.vertices_world, result.faces) if include_ply else b""
     timings = result.timings
-    return completer_pb2.CompleteResponse(
+    response = completer_pb2.CompleteResponse(
         request_id=request_id,
         species=result.species,
         t_world_object=arrays.sim3_to_proto(result.T_world_object),
@@ -345,6 +350,9 @@ def response_from_result(
         contradicted_fraction=float(result.contradicted_fraction),
         points_contradicted_fraction=float(result.points_contradicted_fraction),
     )
+    if result.size is not None:
+        response.size.CopyFrom(size_to_proto(result.size))
+    return response
 
 
 def result_from_response(response: completer_pb2.CompleteResponse) -> CompletionResult:
@@ -372,4 +380,5 @@ def result_from_response(response: completer_pb2.CompleteResponse) -> Completion
         observed_fraction=response.observed_fraction,
         contradicted_fraction=response.contradicted_fraction,
         points_contradicted_fraction=response.points_contradicted_fraction,
+        size=size_from_proto(response.size) if response.HasField("size") else None,
     )

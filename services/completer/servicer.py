@@ -7,6 +7,7 @@ the work is fruitmap.completer.pipeline.complete, and errors become statuses in 
 
 from __future__ import annotations
 
+import contextvars
 import logging
 import threading
 import time
@@ -14,6 +15,7 @@ from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 
 import fruitmap
+from fruitmap.completer.metrics import CompleterMetrics
 from fruitmap.completer.worker_slots import WorkerSlots
 from fruitmap.errors import CancelledError, DeadlineExceededError, ResourceExhaustedError
 from fruitmap.rpc.status import translate_errors
@@ -33,6 +35,7 @@ class CompleterServicer(completer_pb2_grpc.CompleterServiceServicer):
         device: str = "cpu",
         torch_threads: int = 2,
         max_request_s: float | None = None,
+        metrics: CompleterMetrics | None = None,
     ):
         self.prior_store = prior_store
         self.max_concurrent = max_concurrent
@@ -40,6 +43,8 @@ class CompleterServicer(completer_pb2_grpc.CompleterServiceServicer):
         self.torch_threads = torch_threads
         self.max_request_s = max_request_s
         self._slots = WorkerSlots(max_concurrent)
+        self.metrics = metrics or CompleterMetrics()
+        self.metrics.watch_slots(self._slots)
         # Every completion (and the whole warm-up) runs on these threads, never on gRPC's
         # handler threads or the main thread: after one torch parallel op on the main thread,
         # completions on another thread took twice as long (decision 020;
@@ -64,6 +69,7 @@ class CompleterServicer(completer_pb2_grpc.CompleterServiceServicer):
                 training_shapes=int(prior.training.get("shapes", 0)),
                 training_set=str(prior.training.get("source", "")),
                 format_version=prior.format_version,
+                species_definition_json=_definition_json(prior),
             )
             for prior in self.prior_store.all()
         ]
@@ -94,24 +100,46 @@ class CompleterServicer(completer_pb2_grpc.CompleterServiceServicer):
             stop_check()  # the deadline may have passed while the request was decoded
             result = self.run_completion(complete, inp, prior, stop_check=stop_check)
             completed = True
+            self.metrics.observe_timings(result.timings)
             return response_from_result(
                 result, request_id=request.request_id, include_ply=request.include_ply
             )
+        except ResourceExhaustedError as error:
+            if error.reason == "WORK_BUDGET_EXCEEDED":
+                self.metrics.budget_exceeded.inc()
+            raise
         finally:
             self._release_slot(token, completed)
 
     def run_completion(self, complete_fn, *args, **kwargs):
         """Runs `complete_fn` on a completion thread and waits for it (errors propagate)."""
         kwargs.setdefault("device", self.device)
-        return self._completion_threads.submit(complete_fn, *args, **kwargs).result()
+        # In a copy of the caller's context: the completion's log lines name its request id.
+        run = contextvars.copy_context().run
+        return self._completion_threads.submit(run, complete_fn, *args, **kwargs).result()
 
     def _acquire_slot(self, request_id: str = "", replicas: int = 1) -> int:
         """Takes a slot without waiting, or raises WORKER_BUSY with a retry hint that counts
         the callers already waiting (worker_slots.py)."""
-        return self._slots.acquire(request_id, replicas)
+        try:
+            return self._slots.acquire(request_id, replicas)
+        except ResourceExhaustedError:
+            self.metrics.rejected_busy.inc()
+            raise
 
     def _release_slot(self, token: int, completed: bool = False) -> None:
         self._slots.release(token, completed)
+
+
+def _definition_json(prior) -> str:
+    """The species definition the prior completes with, as JSON ("" when it has none)."""
+    from fruitmap.errors import NotFoundError
+    from fruitmap.priors.prior import definition_of
+
+    try:
+        return definition_of(prior).to_json()
+    except NotFoundError:  # an older prior file of a species fruitmap does not ship
+        return ""
 
 
 REPLICAS_METADATA = "fruitmap-replicas"

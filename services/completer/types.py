@@ -9,6 +9,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from fruitmap.completer.parameters import CompletionParams
+from fruitmap.geometry.fruit_size import FruitSize
 
 
 @dataclass
@@ -57,6 +58,9 @@ class CompletionResult:
     observed_fraction: float = 0.0  # share of the mesh within 4 mm of a point (coverage.py)
     contradicted_fraction: float = 0.0  # share of the mesh the views contradict
     points_contradicted_fraction: float = 0.0  # share of the points they contradict
+    # Height, equatorial diameter, volume, mass (fruitmap.geometry.fruit_size); None where
+    # unknown (a response of a server that predates it).
+    size: FruitSize | None = None
 
 
 # Called between LM iterations; raises (DeadlineExceededError / CancelledError) to stop.

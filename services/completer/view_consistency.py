@@ -46,7 +46,9 @@ def contradicted_points(
         return cv2.dilate(image, window, borderType=cv2.BORDER_REPLICATE)
 
     for view in views:
-        depth = np.asarray(view.depth_m, dtype=np.float64)
+        # float32, the depth's own type: the window extremes are the same values, compared
+        # with float64 depths alike, at half the memory (a 4096 x 4096 crop: 64 MB a filter).
+        depth = np.asarray(view.depth_m, dtype=np.float32)
         if depth.size == 0:
             continue  # an empty crop sees nothing (and OpenCV's filters refuse it)
         measured = depth > 0.0

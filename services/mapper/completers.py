@@ -51,12 +51,18 @@ class InProcessCompleter:
 
 
 class RemoteCompleter:
-    """CompleterService workers behind one client (round robin over a list or a dns: name)."""
+    """CompleterService workers behind one client (round robin over a list or a dns: name),
+    reached with the TLS and token of `security` (default: plaintext, no token)."""
 
-    def __init__(self, targets: str | list[str], *, timeout_s: float = 120.0):
+    def __init__(self, targets: str | list[str], *, timeout_s: float = 120.0, security=None):
         from fruitmap.clients.completer_client import CompleterClient
 
-        self._client = CompleterClient(targets, timeout_s=timeout_s)
+        self._client = CompleterClient(targets, timeout_s=timeout_s, security=security)
+
+    @property
+    def retry_stats(self):
+        """The client's RetryStats (the mapper's metrics report its retries)."""
+        return self._client.retry_stats
 
     def complete(self, inp: CompletionInput) -> CompletionResult:
         return self._client.complete(inp)
@@ -75,8 +81,11 @@ class NoCompleter:
         pass
 
 
-def make_completer(addresses: str | list[str] | None, *, device: str = "cpu") -> Completer:
-    """Remote workers when addresses are given, else the in-process completer."""
+def make_completer(
+    addresses: str | list[str] | None, *, device: str = "cpu", security=None
+) -> Completer:
+    """Remote workers when addresses are given (reached with `security`, a ClientSecurity),
+    else the in-process completer."""
     if addresses:
-        return RemoteCompleter(addresses)
+        return RemoteCompleter(addresses, security=security)
     return InProcessCompleter(device=device)

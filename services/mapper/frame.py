@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from fruitmap.errors import InvalidArgumentError
-from fruitmap.species import SPECIES
+from fruitmap.species import SPECIES, species_by_class
 
 # Depth farther than this for most valid pixels is not a greenhouse row seen in metres: it is
 # depth in another unit (millimetres read as metres gives 400-1300 "m").
@@ -49,12 +49,19 @@ def depth_from_units(depth_units: np.ndarray, depth_scale: float) -> np.ndarray:
     return depth_units.astype(np.float32) / np.float32(depth_scale)
 
 
-def species_for_class(name: str) -> str:
-    """The species a segmenter class means (today: a class is named like the species)."""
-    if name in SPECIES:
-        return name
+# Segmenter class -> species, from the definitions' segmenter_classes (a species' own name is
+# always one of its classes).
+CLASS_SPECIES = species_by_class(SPECIES.values())
+
+
+def species_for_class(name: str, classes: dict[str, str] | None = None) -> str:
+    """The species segmenter class `name` means, by `classes` (default: the shipped species'
+    definitions); UNKNOWN_CLASS names the known classes."""
+    classes = CLASS_SPECIES if classes is None else classes
+    if name in classes:
+        return classes[name]
     raise _bad(
-        f"unknown instance class {name[:100]!r}; known: {', '.join(sorted(SPECIES))}",
+        f"unknown instance class {name[:100]!r}; known: {', '.join(sorted(classes))}",
         "UNKNOWN_CLASS",
         instance_class=name[:100],
     )

@@ -39,7 +39,9 @@ def frame_from_proto(
     message, *, K: np.ndarray | None, size: tuple[int, int] | None, depth_scale: float
 ) -> MapperFrame:
     """The MapperFrame of a Frame message; `K`, `size` (height, width) and `depth_scale` are
-    the session's, used where the frame carries none."""
+    the session's, used where the frame carries none. PNGs get the chunk and CRC checks but not
+    the inflate check of fruitmap.rpc.png_structure: at 15-60 frames a second per robot it
+    would cost 12 ms a 640x480 frame, near half of the mapper's ingest."""
     if message.HasField("intrinsics"):
         K = intrinsics_from_proto(message.intrinsics, "frame.intrinsics")
         size = (int(message.intrinsics.height), int(message.intrinsics.width))
@@ -67,11 +69,11 @@ def frame_from_proto(
                 f"frame.{name}",
             )
     depth = _depth(message, depth_scale)
-    instances = image_from_proto(message.instances, "frame.instances")
+    instances = image_from_proto(message.instances, "frame.instances", check_png_data=False)
     _check_uint16(instances, "frame.instances", "BAD_IMAGE", "")
     color = None
     if message.HasField("color"):
-        color = image_from_proto(message.color, "frame.color")
+        color = image_from_proto(message.color, "frame.color", check_png_data=False)
         if color.dtype != np.uint8 or color.ndim != 3 or color.shape[2] != 3:
             raise _bad(
                 f"frame.color must be RGB8, got {color.dtype} {color.shape}",
@@ -91,7 +93,7 @@ def frame_from_proto(
 
 
 def _depth(message, session_depth_scale: float) -> np.ndarray:
-    depth = image_from_proto(message.depth, "frame.depth")
+    depth = image_from_proto(message.depth, "frame.depth", check_png_data=False)
     if depth.dtype == np.float32 and message.depth.encoding == common_pb2.IMAGE_ENCODING_RAW:
         if depth.ndim != 2:
             raise _bad("frame.depth must be single-channel", "BAD_DEPTH", "frame.depth")

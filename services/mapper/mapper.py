@@ -295,6 +295,15 @@ class Mapper:
     def pending_completions(self) -> int:
         return 0 if self._queue is None else self._queue.pending
 
+    @property
+    def running_completions(self) -> int:
+        return 0 if self._queue is None else self._queue.running
+
+    @property
+    def requeued_completions(self) -> int:
+        """Completions put back after a transient failure, since this mapper was made."""
+        return 0 if self._queue is None else self._queue.requeued
+
     def fruits(self) -> list[FruitSubmap]:
         with self._lock:
             return self.map.fruits()

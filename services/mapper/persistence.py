@@ -19,6 +19,7 @@ import numpy as np
 
 from fruitmap.completer.types import CompletionResult, CompletionStatus, ViewObservation
 from fruitmap.errors import FailedPreconditionError
+from fruitmap.geometry.fruit_size import FruitSize, fruit_size, size_json
 from fruitmap.mapper.map.fruit_submap import FruitStatus, FruitSubmap
 from fruitmap.mapper.map.observations import ObservationRecord
 from fruitmap.mapper.map.tsdf_volume import TsdfVolume
@@ -57,6 +58,7 @@ def _result_meta(result: CompletionResult) -> dict:
         "observed_fraction": result.observed_fraction,
         "contradicted_fraction": result.contradicted_fraction,
         "points_contradicted_fraction": result.points_contradicted_fraction,
+        "size": size_json(result.size),
     }
 
 
@@ -78,7 +80,18 @@ def _result_from(meta: dict, vertices: np.ndarray, faces: np.ndarray) -> Complet
         observed_fraction=float(meta["observed_fraction"]),
         contradicted_fraction=float(meta["contradicted_fraction"]),
         points_contradicted_fraction=float(meta["points_contradicted_fraction"]),
+        # Checkpoints written before sizes existed have none: measured again from the mesh.
+        size=FruitSize.from_json(meta["size"])
+        if meta.get("size") is not None
+        else _measured_size(meta, vertices, faces),
     )
+
+
+def _measured_size(meta: dict, vertices: np.ndarray, faces: np.ndarray) -> FruitSize | None:
+    if not len(faces):
+        return None
+    T_world_object = np.asarray(meta["T_world_object"], dtype=np.float64)
+    return fruit_size(vertices, faces, T_world_object)
 
 
 def snapshot(mapper, session_meta: dict) -> dict[str, np.ndarray]:

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from fruitmap.geometry.fruit_size import size_json
 from fruitmap.mapper.frame import frame_from_sequence
 from fruitmap.mapper.map.fruit_submap import FruitSubmap
 from fruitmap.mapper.mapper import Mapper, make_tracker
@@ -65,6 +66,7 @@ def fruit_record(submap: FruitSubmap) -> FruitRecord:
         "observed_fraction": result.observed_fraction,
         "contradicted_fraction": result.contradicted_fraction,
         "points_contradicted_fraction": result.points_contradicted_fraction,
+        "size": size_json(result.size),  # docs/completer.md, "Fruit size"
     }
     return FruitRecord(
         submap.fruit_id,
@@ -104,23 +106,17 @@ def write_map(mapper: Mapper, out_dir: str | Path, run_info: dict | None = None)
     return path
 
 
-def read_frames(sequence, lookahead: int = 2):
-    """(frame, decode seconds) of every frame, decoded `lookahead` frames ahead on a thread:
-    PNG decoding (~13 ms a 640x480 frame, in OpenCV without the GIL) overlaps integration."""
-    from concurrent.futures import ThreadPoolExecutor
+def read_frames(sequence, *, threads: int | None = None):
+    """(frame, decode seconds) of every frame, decoded ahead on `threads` threads (default
+    fruitmap.mapper.decode_ahead.DECODE_THREADS): PNG decoding overlaps integration."""
+    from fruitmap.mapper.decode_ahead import DECODE_THREADS, decoded_in_order
 
     def decode(index: int):
         tick = time.perf_counter()
         frame = frame_from_sequence(sequence, index)
         return frame, time.perf_counter() - tick
 
-    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="decode") as pool:
-        pending = [pool.submit(decode, i) for i in range(min(lookahead, len(sequence)))]
-        for index in range(len(sequence)):
-            frame, seconds = pending.pop(0).result()
-            if index + lookahead < len(sequence):
-                pending.append(pool.submit(decode, index + lookahead))
-            yield frame, seconds
+    yield from decoded_in_order(range(len(sequence)), decode, threads=threads or DECODE_THREADS)
 
 
 def run_sequence(

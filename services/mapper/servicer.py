@@ -26,8 +26,10 @@ from fruitmap.errors import (
     UnavailableError,
 )
 from fruitmap.mapper.map.fruit_submap import FruitStatus, FruitSubmap
+from fruitmap.mapper.metrics import MapperMetrics
 from fruitmap.mapper.session import SessionInfo, SessionRegistry, SessionState
 from fruitmap.rpc.arrays import intrinsics_from_proto, mesh_to_proto, sim3_to_proto
+from fruitmap.rpc.fruit_size_codec import size_to_proto
 from fruitmap.rpc.status import translate_errors
 from fruitmap.v1 import common_pb2, mapper_pb2, mapper_pb2_grpc
 
@@ -98,6 +100,8 @@ def fruit_to_proto(session_id: str, submap: FruitSubmap, include_mesh: bool) -> 
         message.points_contradicted_fraction = result.points_contradicted_fraction
         message.iterations = result.iterations
         message.completion_s = float(result.timings.get("total_s", 0.0))
+        if result.size is not None:
+            message.size.CopyFrom(size_to_proto(result.size))
         centre = result.T_world_object[:3, 3]
     else:
         centre = submap.centre()
@@ -130,8 +134,9 @@ def _page_size(size: int) -> int:
 
 
 class MapperServicer(mapper_pb2_grpc.MapperServiceServicer):
-    def __init__(self, registry: SessionRegistry):
+    def __init__(self, registry: SessionRegistry, metrics: MapperMetrics | None = None):
         self.registry = registry
+        self.metrics = metrics or MapperMetrics()
         # Set once the checkpointed sessions are restored: before, a robot asking for its
         # session would be told it does not exist.
         self.ready = threading.Event()
@@ -204,6 +209,7 @@ class MapperServicer(mapper_pb2_grpc.MapperServiceServicer):
         self._check_ready()
         for session, decoded, start in _decoded_ahead(self.registry, request_iterator):
             if decoded is None:
+                self.metrics.observe_frame("rejected")
                 yield mapper_pb2.StreamFramesResponse(
                     status=mapper_pb2.FRAME_STATUS_REJECTED,
                     message="the request holds no frame",
@@ -224,6 +230,7 @@ class MapperServicer(mapper_pb2_grpc.MapperServiceServicer):
                 response.frozen_fruit_ids.extend(ack.report.frozen_fruit_ids)
                 for label, fruit_id in sorted(ack.report.fruit_of_label.items()):
                     response.label_fruits.add(label=label, fruit_id=fruit_id)
+            self.metrics.observe_frame(ack.status, response.integrate_s)
             yield response
 
     # -- fruits -------------------------------------------------------------------------------
@@ -300,32 +307,46 @@ class MapperServicer(mapper_pb2_grpc.MapperServiceServicer):
 
 
 def _decoded_ahead(registry, request_iterator):
-    """(session, decoded frame or None, decode start time) per request, in order; the next
-    request is read and decoded on a thread while the caller integrates the current one, so
-    PNG decoding overlaps integration. At most one frame waits decoded: the stream's memory
-    stays bounded and a slow mapper slows the robot through gRPC's flow control."""
-    from concurrent.futures import ThreadPoolExecutor
+    """(session, decoded frame or None, decode start time) per request, in order; requests
+    are decoded ahead on threads while the caller integrates (fruitmap.mapper.decode_ahead).
+    At most LOOKAHEAD frames wait decoded: the stream's memory stays bounded and a slow
+    mapper slows the robot through gRPC's flow control."""
+    from fruitmap.mapper.decode_ahead import decoded_in_order
 
-    iterator = iter(request_iterator)
-
-    def next_decoded():
-        request = next(iterator, None)
-        if request is None:
-            return None
+    def decode(request):
         start = time.perf_counter()
-        session = registry.get(request.session_id)
+        session = registry.get(request.session_id)  # an unknown session ends the stream
         if not request.HasField("frame"):
             return session, None, start
         return session, session.decode(request.frame), start
 
-    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="frame-decode") as pool:
-        pending = pool.submit(next_decoded)
-        while True:
-            item = pending.result()  # errors (an unknown session) end the stream here
-            if item is None:
-                return
-            pending = pool.submit(next_decoded)
-            yield item
+    yield from decoded_in_order(request_iterator, decode)
+
+
+# The CSV export's size columns (docs/completer.md, "Fruit size"); empty where unknown.
+SIZE_COLUMNS = [
+    "height_m",
+    "equatorial_diameter_m",
+    "volume_m3",
+    "mass_kg",
+    "diameter_min_m",
+    "diameter_max_m",
+]
+
+
+def _size_cells(size: dict | None) -> list[str]:
+    """The SIZE_COLUMNS cells of a fruits.json `size` object (None: all empty)."""
+    size = size or {}
+    spread = size.get("diameter_range_m") or {}
+    values = [
+        size.get("height_m"),
+        size.get("equatorial_diameter_m"),
+        size.get("volume_m3"),
+        size.get("mass_kg"),
+        spread.get("min"),
+        spread.get("max"),
+    ]
+    return ["" if value is None else f"{value:.9g}" for value in values]
 
 
 def _export(session, export_format) -> tuple[bytes, str]:
@@ -340,7 +361,9 @@ def _export(session, export_format) -> tuple[bytes, str]:
     if export_format == mapper_pb2.EXPORT_FORMAT_CSV:
         text = io.StringIO()
         writer = csv.writer(text)
-        writer.writerow(["id", "species", "status", "observations", "x", "y", "z", "scale"])
+        writer.writerow(
+            ["id", "species", "status", "observations", "x", "y", "z", "scale", *SIZE_COLUMNS]
+        )
         with session.mapper.locked():
             for submap in session.mapper.fruits():
                 record = fruit_record(submap)
@@ -353,6 +376,7 @@ def _export(session, export_format) -> tuple[bytes, str]:
                     [record.id, record.species, record.status, record.observations]
                     + [f"{c:.6f}" for c in centre]
                     + ["" if record.scale is None else f"{record.scale:.6f}"]
+                    + _size_cells(record.extra.get("size"))
                 )
         return text.getvalue().encode(), f"{name}-fruits.csv"
     if export_format == mapper_pb2.EXPORT_FORMAT_ZIP:

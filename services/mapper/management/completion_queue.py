@@ -66,6 +66,7 @@ class CompletionQueue:
         self._running = 0
         self._retries: dict[int, int] = {}
         self._delayed: set[int] = set()  # waiting out a back-off before they are queued again
+        self.requeued = 0  # transient failures put back after a back-off, ever (a counter)
         self._condition = threading.Condition()
         self._closing = False
         self._threads = [
@@ -88,6 +89,12 @@ class CompletionQueue:
         """Fruits waiting, backing off or being completed."""
         with self._condition:
             return len(self._queue) + self._running + len(self._delayed)
+
+    @property
+    def running(self) -> int:
+        """Fruits being completed now."""
+        with self._condition:
+            return self._running
 
     def wait_idle(self, timeout_s: float | None = None) -> bool:
         """Blocks until nothing is waiting or running; False on timeout."""
@@ -157,6 +164,7 @@ class CompletionQueue:
             )
             with self._condition:
                 self._delayed.add(submap_id)
+                self.requeued += 1
             timer = threading.Timer(delay, self._resubmit, args=(submap_id,))
             timer.daemon = True
             timer.start()
