@@ -25,28 +25,38 @@ SPHERE_RADIUS_M = 0.02
 SPHERE_CENTRE = np.array([0.1, 0.0, 1.0])
 
 
-def train_tiny_prior(path: Path):
-    """Trains, saves and re-loads (inference state, as served) a tiny strawberry prior."""
-    from fruitmap.priors.prior import ShapePrior
-    from fruitmap.priors.train import TrainingConfig, train_prior
-    from fruitmap.shapes.procedural import generate_fruit
+# A decoder small enough to train in seconds: the tests need a prior that works, not a good one.
+TINY_ARCHITECTURE = {"hidden_width": 32, "hidden_layers": 2, "skip_layer": None}
 
-    meshes = [generate_fruit(SPECIES, seed) for seed in range(3)]
-    config = TrainingConfig(
+
+def tiny_training_config(seed: int = 0):
+    """Training settings of the tests' tiny priors (a few seconds on 3 shapes)."""
+    from fruitmap.priors.train import TrainingConfig
+
+    return TrainingConfig(
         epochs=150,
         near_surface_samples=3000,
         uniform_samples=1000,
         points_per_shape=1024,
         shapes_per_batch=3,
         code_regularisation_ramp_epochs=5,
-        seed=int(__import__("os").environ.get("TINY_SEED", "0")),
+        seed=seed,
     )
+
+
+def train_tiny_prior(path: Path):
+    """Trains, saves and re-loads (inference state, as served) a tiny strawberry prior."""
+    from fruitmap.priors.prior import ShapePrior
+    from fruitmap.priors.train import train_prior
+    from fruitmap.shapes.procedural import generate_fruit
+
+    meshes = [generate_fruit(SPECIES, seed) for seed in range(3)]
     prior = train_prior(
         SPECIES,
         meshes,
         source="test: procedural strawberry seeds 0..2",
-        config=config,
-        architecture={"hidden_width": 32, "hidden_layers": 2, "skip_layer": None},
+        config=tiny_training_config(int(__import__("os").environ.get("TINY_SEED", "0"))),
+        architecture=TINY_ARCHITECTURE,
         progress=False,
     )
     prior.save(path)

@@ -15,7 +15,7 @@ import grpc
 import pytest
 import trimesh
 import yaml
-from completer_fixtures import sphere_input
+from completer_fixtures import TINY_ARCHITECTURE, sphere_input, tiny_training_config
 
 from fruitmap.cli.main import main
 from fruitmap.completer.request_codec import request_from_input
@@ -54,22 +54,14 @@ def _ellipsoid(semi_axes) -> trimesh.Trimesh:
 
 
 def _train_tiny(definition, meshes):
-    from fruitmap.priors.train import TrainingConfig, train_prior
+    from fruitmap.priors.train import train_prior
 
-    config = TrainingConfig(
-        epochs=150,
-        near_surface_samples=3000,
-        uniform_samples=1000,
-        points_per_shape=1024,
-        shapes_per_batch=3,
-        code_regularisation_ramp_epochs=5,
-    )
     return train_prior(
         definition.name,
         meshes,
         source="test: 3 ellipsoids",
-        config=config,
-        architecture={"hidden_width": 32, "hidden_layers": 2, "skip_layer": None},
+        config=tiny_training_config(),
+        architecture=TINY_ARCHITECTURE,
         progress=False,
         definition=definition,
     )
