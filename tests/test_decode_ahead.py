@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import random
+import threading
 import time
 
 import pytest
@@ -66,6 +67,9 @@ def test_an_error_of_the_items_iterator_is_raised_after_the_items_before_it():
 
 
 def test_a_consumer_that_stops_early_stops_the_reader():
+    def readers() -> set[threading.Thread]:
+        return {t for t in threading.enumerate() if t.name == "frame-reader"}
+
     pulled = []
 
     def items():
@@ -73,13 +77,18 @@ def test_a_consumer_that_stops_early_stops_the_reader():
             pulled.append(index)
             yield index
 
+    before = readers()
     stream = decoded_in_order(items(), lambda i: i, lookahead=2)
     assert next(stream) == 0
+    (reader,) = readers() - before
+    deadline = time.monotonic() + 5
+    while len(pulled) < 3 and time.monotonic() < deadline:
+        time.sleep(0.01)  # 0 and 1, then 2 in the slot 0 gave back: now every slot is taken
+    time.sleep(0.2)  # the reader waits for a slot
     stream.close()
-    time.sleep(0.3)  # the reader notices within its 0.1 s poll
-    count = len(pulled)
-    time.sleep(0.3)
-    assert len(pulled) == count <= 4
+    reader.join(timeout=5)  # it notices within its 0.1 s poll and ends
+    assert not reader.is_alive()
+    assert len(pulled) == 3
 
 
 def test_bad_settings_are_refused():

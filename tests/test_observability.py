@@ -185,10 +185,19 @@ def test_the_request_id_sent_comes_back_in_the_initial_metadata(stub):
 
 
 def test_a_hostile_request_id_is_clipped_to_printable_ascii(stub):
-    echoed = _echoed(stub, request_id.metadata("a" * 5000))
+    echoed = _echoed(stub, ((request_id.METADATA_KEY, "a" * 5000),))  # sent as it is
     assert echoed == "a" * request_id.MAX_CHARS
     assert request_id.clean("ab\x00c\td é\x7f") == "abcd"
     assert len(request_id.clean("\x01\x02")) == 32  # nothing printable left: a new id
+
+
+def test_a_caller_s_request_id_that_grpc_metadata_cannot_carry_is_cleaned_first(completer):
+    server, _, _ = completer
+    with CompleterClient(f"127.0.0.1:{server.port}") as client:
+        # "é" is no metadata character: sent raw, gRPC would fail the call before it left
+        response = client.complete_response(sphere_input(), request_id="tüte-7\n")
+    assert response.request_id == "tüte-7\n"  # the proto field keeps the caller's own id
+    assert request_id.metadata("tüte-7\n") == ((request_id.METADATA_KEY, "tte-7"),)
 
 
 def test_a_failed_call_echoes_its_request_id_too(stub):
@@ -292,6 +301,40 @@ def test_a_stream_the_client_cancels_counts_as_cancelled():
             )
     finally:
         server.stop(0)
+
+
+def test_a_frame_stream_the_client_cancels_counts_as_cancelled_and_logs_no_error(caplog):
+    port = free_port()
+    settings = MapperSettings(
+        host="127.0.0.1", port=0, grace_s=0.0, metrics_port=port, completers=["none"]
+    )
+    server, _ = build_mapper_server(settings)
+    method = {"method": "/fruitmap.v1.MapperService/StreamFrames", "code": "CANCELLED"}
+    never = threading.Event()
+
+    def requests():
+        never.wait(30)  # the robot sends nothing more: the stream is open, then cancelled
+        yield from ()
+
+    try:
+        with (
+            caplog.at_level(logging.INFO),
+            grpc.insecure_channel(f"127.0.0.1:{server.port}") as channel,
+        ):
+            stub = mapper_pb2_grpc.MapperServiceStub(channel)
+            stub.CreateSession(mapper_pb2.CreateSessionRequest(session_id="s"), timeout=5)
+            stream = stub.StreamFrames(requests(), timeout=30)
+            time.sleep(0.3)
+            stream.cancel()
+            assert wait_until(
+                lambda: value(scrape(port), "fruitmap_rpc_requests_total", **method) == 1
+            )
+            internal = {"method": method["method"], "code": "INTERNAL"}
+            assert value(scrape(port), "fruitmap_rpc_requests_total", **internal) == 0
+    finally:
+        never.set()
+        server.stop(0)
+    assert not [r for r in caplog.records if r.levelno >= logging.ERROR]
 
 
 class ScriptedCompleter:

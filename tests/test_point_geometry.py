@@ -76,3 +76,16 @@ def test_the_benchmarks_partial_views_pass(species, count):
 
     for case in partial_fruit_cases(species, count, first=1_000_000):
         input_from_request(request_from_input(case.inp))
+
+
+def test_a_view_that_only_points_outside_the_tested_subset_reach_is_not_refused():
+    from fruitmap.completer.point_geometry import MAX_VIEW_TEST_POINTS, check_views_see_points
+
+    inp = sphere_input()
+    seen = inp.points_world[:1]
+    # Many points far from every view, and one that the views see, off the subset's stride.
+    far = np.repeat(seen + np.array([0.0, 0.0, 50.0]), 3 * MAX_VIEW_TEST_POINTS, axis=0)
+    points = np.concatenate([far[:1], seen, far[1:]])
+    check_views_see_points(points, inp.views, radius_bound_m=0.04)  # no refusal
+    with pytest.raises(InvalidArgumentError):
+        check_views_see_points(far, inp.views, radius_bound_m=0.04)

@@ -59,7 +59,9 @@ def test_a_request_over_the_bound_is_refused_before_its_images_are_decoded(monke
         input_from_request(request)
     assert caught.value.reason == "REQUEST_TOO_LARGE"
     assert caught.value.metadata["limit_bytes"] == str(request_memory.MAX_REQUEST_MEMORY_BYTES)
-    assert "MiB" in caught.value.message
+    assert (
+        f"{request_memory.MAX_REQUEST_MEMORY_BYTES // 2**20} MiB a request" in caught.value.message
+    )
 
 
 def test_the_test_fruit_is_far_below_the_bound():

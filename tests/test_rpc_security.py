@@ -35,6 +35,8 @@ from fruitmap.completer.prior_store import PriorStore
 from fruitmap.completer.server import build_completer_server
 from fruitmap.config import CompleterSettings, MapperSettings, load_settings
 from fruitmap.mapper.server import build_mapper_server, completer_security
+from fruitmap.rpc import request_id
+from fruitmap.rpc import status as rpc_status
 from fruitmap.rpc.client_security import ClientSecurity, is_local_target
 from fruitmap.rpc.peer_limit import address_without_port
 from fruitmap.rpc.retry import RetryPolicy, RetryStats, call_with_retries
@@ -320,20 +322,54 @@ def test_the_mapper_reaches_its_completers_with_its_completer_options(pki, token
             remote.close()
 
 
-def test_health_and_reflection_need_no_token(pki, token_file):
-    with (
-        mapper_server(token_file=str(token_file), **_tls(pki)) as server,
-        _client(pki).open_channel(_address(server)) as channel,
-    ):
-        assert _health(channel) == health_pb2.HealthCheckResponse.SERVING
-        stub = reflection_pb2_grpc.ServerReflectionStub(channel)
-        request = reflection_pb2.ServerReflectionRequest(list_services="")
-        (reply,) = list(stub.ServerReflectionInfo(iter([request]), timeout=5))
-        names = {service.name for service in reply.list_services_response.service}
+def test_health_needs_no_token_and_reflection_needs_the_token(pki, token_file):
+    request = reflection_pb2.ServerReflectionRequest(list_services="")
+    with mapper_server(token_file=str(token_file), **_tls(pki)) as server:
+        with _client(pki).open_channel(_address(server)) as channel:
+            assert _health(channel) == health_pb2.HealthCheckResponse.SERVING
+            stub = reflection_pb2_grpc.ServerReflectionStub(channel)
+            with pytest.raises(grpc.RpcError) as caught:
+                list(stub.ServerReflectionInfo(iter([request]), timeout=5))
+            assert caught.value.code() == grpc.StatusCode.UNAUTHENTICATED
+        with _client(pki, token=TOKEN).open_channel(_address(server)) as channel:
+            stub = reflection_pb2_grpc.ServerReflectionStub(channel)
+            (reply,) = list(stub.ServerReflectionInfo(iter([request]), timeout=5))
+    names = {service.name for service in reply.list_services_response.service}
     assert "fruitmap.v1.MapperService" in names
 
 
-def test_tokens_never_reach_the_logs(token_file, caplog):
+def test_anonymous_health_watches_cannot_take_the_handler_threads(token_file):
+    """Open Watch streams hold handler threads and need no token: the server keeps a quarter
+    of its threads for them at most, and a peer's Watches count against its limit."""
+    with (
+        mapper_server(token_file=str(token_file), max_workers=8) as server,
+        grpc.insecure_channel(_address(server)) as channel,
+    ):
+        health = health_pb2_grpc.HealthStub(channel)
+        watches = [health.Watch(health_pb2.HealthCheckRequest(), timeout=30) for _ in range(2)]
+        for watch in watches:
+            assert next(watch).status == health_pb2.HealthCheckResponse.SERVING
+        with pytest.raises(grpc.RpcError) as caught:
+            next(health.Watch(health_pb2.HealthCheckRequest(), timeout=5))
+        assert caught.value.code() == grpc.StatusCode.RESOURCE_EXHAUSTED
+        assert error_info_from(caught.value).reason == "HEALTH_WATCH_LIMIT"
+        assert _health(channel) == health_pb2.HealthCheckResponse.SERVING  # Check is served
+        for watch in watches:
+            watch.cancel()
+    with (
+        mapper_server(max_calls_per_peer=1) as server,
+        grpc.insecure_channel(_address(server)) as channel,
+    ):
+        watch = health_pb2_grpc.HealthStub(channel).Watch(health_pb2.HealthCheckRequest())
+        assert next(watch).status == health_pb2.HealthCheckResponse.SERVING
+        assert error_info_from(_wait_refused(channel)).reason == "PEER_LIMIT"
+        assert _health(channel) == health_pb2.HealthCheckResponse.SERVING
+        watch.cancel()
+
+
+def test_tokens_never_reach_the_logs(token_file, caplog, monkeypatch):
+    # A fresh rejection log: the rate limit shared by the process may be spent by other tests.
+    monkeypatch.setattr(rpc_status, "_rejections", rpc_status._RejectionLog())
     with caplog.at_level(logging.DEBUG), completer_server(token_file=str(token_file)) as server:
         for token in (TOKEN, WRONG_TOKEN, None):
             try:
@@ -345,6 +381,25 @@ def test_tokens_never_reach_the_logs(token_file, caplog):
         assert secret not in caplog.text
     assert TOKEN not in repr(TokenSet.from_file(token_file))
     assert TOKEN not in repr(ClientSecurity(token=TOKEN))
+
+
+def test_a_refusal_line_names_the_call_s_request_id_and_a_clipped_method(
+    token_file, caplog, monkeypatch
+):
+    monkeypatch.setattr(rpc_status, "_rejections", rpc_status._RejectionLog())
+    invented = "/" + "A" * 7000
+    with (
+        caplog.at_level(logging.INFO),
+        completer_server(token_file=str(token_file)) as server,
+        grpc.insecure_channel(_address(server)) as channel,
+    ):
+        call = channel.unary_unary(invented)
+        with pytest.raises(grpc.RpcError) as caught:
+            call(b"", timeout=5, metadata=request_id.metadata("robot-3.call-9"))
+    assert caught.value.code() == grpc.StatusCode.UNAUTHENTICATED
+    (line,) = [r for r in caplog.records if "TOKEN_MISSING" in r.getMessage()]
+    assert line.request_id == "robot-3.call-9"
+    assert len(line.getMessage()) < 500
 
 
 def test_a_bad_token_is_refused_without_being_shown(tmp_path):
@@ -435,7 +490,11 @@ def test_a_peer_over_its_limit_is_told_to_retry_while_others_are_served(pki):
 
 def test_without_certificates_a_peer_is_its_address():
     assert address_without_port("ipv4:10.0.0.7:51234") == "10.0.0.7"
-    assert address_without_port("ipv6:[::1]:51234") == "::1"
+    # as gRPC writes peers: IPv6 brackets percent-encoded, IPv4 clients of a [::] server mapped
+    assert address_without_port("ipv6:%5B::1%5D:51234") == "::1"
+    assert address_without_port("ipv6:%5B::1%5D:51999") == "::1"
+    assert address_without_port("ipv6:%5B::ffff:10.0.0.7%5D:40000") == "10.0.0.7"
+    assert address_without_port("ipv6:%5Bfe80::1%5D:40000") == "fe80::1"
     with (
         mapper_server(max_calls_per_peer=1) as server,
         grpc.insecure_channel(_address(server)) as first,

@@ -15,13 +15,10 @@ import grpc
 from fruitmap import errors
 from fruitmap.rpc.handlers import aborting
 from fruitmap.rpc.probes import needs_no_token
-from fruitmap.rpc.status import _RejectionLog, to_rpc_status
+from fruitmap.rpc.status import log_rejection, to_rpc_status
 from fruitmap.rpc.tokens import TokenSet
 
 _SCHEME = "bearer "
-# Rate-limited like every rejection: a client guessing tokens cannot fill the disk. The lines
-# name the method and the reason, never the token sent.
-_denials = _RejectionLog()
 
 
 def bearer_token(metadata) -> str | None:
@@ -56,5 +53,10 @@ class BearerTokenInterceptor(grpc.ServerInterceptor):
             error = errors.UnauthenticatedError(
                 "the bearer token is not one this server accepts", reason="TOKEN_REJECTED"
             )
-        _denials.log(method, error)
-        return aborting(continuation(handler_call_details), to_rpc_status(error))
+        # Logged when the call runs (its request id known), within the rate limit that every
+        # rejection shares (a client guessing tokens cannot fill the disk); never the token.
+        return aborting(
+            continuation(handler_call_details),
+            to_rpc_status(error),
+            before=lambda: log_rejection(method, error),
+        )

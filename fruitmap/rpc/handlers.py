@@ -36,11 +36,19 @@ def with_behaviour(handler: grpc.RpcMethodHandler, behaviour: Callable) -> grpc.
     )
 
 
-def aborting(handler: grpc.RpcMethodHandler | None, status: grpc.Status) -> grpc.RpcMethodHandler:
+def aborting(
+    handler: grpc.RpcMethodHandler | None,
+    status: grpc.Status,
+    *,
+    before: Callable[[], None] | None = None,
+) -> grpc.RpcMethodHandler:
     """A handler that ends the call with `status` before reading or decoding any request (the
-    kind of `handler`; unary if the method is unknown, so no caller learns which exist)."""
+    kind of `handler`; unary if the method is unknown, so no caller learns which exist).
+    `before` runs first, inside the call (where its request id is known)."""
 
     def abort(_request_or_iterator, context):
+        if before is not None:
+            before()
         context.abort_with_status(status)
 
     streaming = (

@@ -3,21 +3,23 @@
 A peer is the identity of its client certificate under mutual TLS (several robots behind one
 NAT address stay apart), else its address without the port (the connections of one client are
 one peer). A call counts from the moment its handler starts until it ends; a streaming call
-(StreamFrames, WatchFruits, ExportMap, reflection) counts while it is open. Health calls never
-count (fruitmap.rpc.probes). A call over the limit is RESOURCE_EXHAUSTED with reason
-PEER_LIMIT and a RetryInfo, which fruitmap's retrying clients treat like a busy worker.
+(StreamFrames, WatchFruits, ExportMap, reflection, a health Watch) counts while it is open.
+Health Checks never count (fruitmap.rpc.probes). A call over the limit is RESOURCE_EXHAUSTED
+with reason PEER_LIMIT and a RetryInfo, which fruitmap's retrying clients treat like a busy
+worker.
 """
 
 from __future__ import annotations
 
 import threading
+import urllib.parse
 from collections import Counter
 
 import grpc
 
 from fruitmap import errors
 from fruitmap.rpc.handlers import behaviour_of, with_behaviour
-from fruitmap.rpc.probes import is_health
+from fruitmap.rpc.probes import is_health_check
 from fruitmap.rpc.status import to_rpc_status
 
 # When a peer is over its limit the server cannot know when one of its calls ends (a stream may
@@ -35,10 +37,14 @@ def peer_identity(context: grpc.ServicerContext) -> str:
 
 
 def address_without_port(peer: str) -> str:
-    """`ipv4:10.0.0.7:51234` -> `10.0.0.7`, `ipv6:[::1]:51234` -> `::1`; others as they are."""
+    """`ipv4:10.0.0.7:51234` -> `10.0.0.7`, `ipv6:%5B::1%5D:51234` (gRPC percent-encodes the
+    brackets) -> `::1`, an IPv4 client of a dual-stack server `[::ffff:10.0.0.7]` -> `10.0.0.7`;
+    others as they are."""
     scheme, _, rest = peer.partition(":")
+    rest = urllib.parse.unquote(rest)
     if scheme == "ipv6" and rest.startswith("["):
-        return rest[1:].partition("]")[0]
+        address = rest[1:].partition("]")[0]
+        return address.removeprefix("::ffff:") if "." in address else address
     if scheme == "ipv4":
         return rest.rpartition(":")[0]
     return peer
@@ -104,7 +110,7 @@ class PeerLimitInterceptor(grpc.ServerInterceptor):
 
     def intercept_service(self, continuation, handler_call_details):
         handler = continuation(handler_call_details)
-        if handler is None or is_health(handler_call_details.method):
+        if handler is None or is_health_check(handler_call_details.method):
             return handler
         behaviour = behaviour_of(handler)
         streaming_response = handler.response_streaming

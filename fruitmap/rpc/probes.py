@@ -1,19 +1,17 @@
-"""The methods that stay open to anyone: health checks and server reflection.
+"""The calls that stay open to anyone: health checks.
 
 A load balancer's or kubelet's health probe carries no token and must never be refused for
-being one call too many, or a busy or locked-down server would be taken out of service.
-Reflection only describes the API, whose protos are public, and lets `grpcurl list` work
-without credentials; it needs no token but, unlike health, counts against the per-peer limit
-(it is a stream a client could hold open).
+being one call too many, or a busy or locked-down server would be taken out of service. Only
+`Check` is exempt from the per-peer limit: a `Watch` is a stream that holds a handler thread
+while open, so it counts like any stream (and a server holds at most a few open at once,
+fruitmap.rpc.ending_health). Reflection needs the token when the server requires one
+(`grpcurl -H 'authorization: Bearer ...'`): its stream too holds a thread while open.
 """
 
 from __future__ import annotations
 
 HEALTH_PREFIX = "/grpc.health.v1.Health/"
-REFLECTION_PREFIXES = (
-    "/grpc.reflection.v1alpha.ServerReflection/",
-    "/grpc.reflection.v1.ServerReflection/",
-)
+HEALTH_CHECK = HEALTH_PREFIX + "Check"
 
 
 def is_health(method: str) -> bool:
@@ -21,6 +19,11 @@ def is_health(method: str) -> bool:
     return method.startswith(HEALTH_PREFIX)
 
 
+def is_health_check(method: str) -> bool:
+    """The unary health Check, which probes poll."""
+    return method == HEALTH_CHECK
+
+
 def needs_no_token(method: str) -> bool:
-    """Health and reflection calls: answered without a bearer token."""
-    return is_health(method) or method.startswith(REFLECTION_PREFIXES)
+    """Health calls: answered without a bearer token."""
+    return is_health(method)

@@ -55,5 +55,6 @@ def context_with(request_id: str) -> contextvars.Context:
 
 
 def metadata(request_id: str) -> tuple[tuple[str, str], ...]:
-    """The call metadata that sends `request_id`."""
-    return ((METADATA_KEY, request_id),)
+    """The call metadata that sends `request_id`, cleaned (gRPC refuses a metadata value that
+    is not printable ASCII before the call leaves the client)."""
+    return ((METADATA_KEY, clean(request_id)),)

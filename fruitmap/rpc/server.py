@@ -115,7 +115,8 @@ class FruitmapServer:
             ],
         )
         add_servicers(self._server)
-        self.health = EndingHealthServicer()
+        # A quarter of the handler threads at most for open health Watches (each holds one).
+        self.health = EndingHealthServicer(max_watches=max(1, options.max_workers // 4))
         health_pb2_grpc.add_HealthServicer_to_server(self.health, self._server)
         reflection.enable_server_reflection(
             [*self.service_names, health.SERVICE_NAME, reflection.SERVICE_NAME], self._server

@@ -31,6 +31,7 @@ MAX_MESSAGE_CHARS = 500
 MAX_METADATA_CHARS = 200
 MAX_METADATA_ENTRIES = 16
 MAX_LOG_CHARS = 200
+MAX_METHOD_CHARS = 100  # a method name is the client's choice too
 
 
 def clip(text: str, limit: int) -> str:
@@ -110,6 +111,10 @@ def retry_delay_s_from(rpc_error: grpc.RpcError) -> float | None:
 def _abort(context: grpc.ServicerContext, error: Exception, method: str):
     if context.code() not in (None, grpc.StatusCode.OK):
         raise error  # the servicer already aborted with its own status: keep it
+    if isinstance(error, grpc.RpcError) or not context.is_active():
+        # The call itself ended (a client that cancelled its stream breaks the request
+        # iterator): its status is gRPC's (CANCELLED), not an internal error to log.
+        raise error
     if isinstance(error, errors.FruitmapError):
         _rejections.log(method, error)
         context.abort_with_status(to_rpc_status(error))
@@ -144,7 +149,7 @@ class _RejectionLog:
         # Named on the record: both log formats (fruitmap.log_format) write it.
         _log.info(
             "%s: %s [%s]%s",
-            method,
+            clip(method, MAX_METHOD_CHARS),
             clip(error.message, MAX_LOG_CHARS),
             error.reason,
             more,
@@ -153,6 +158,11 @@ class _RejectionLog:
 
 
 _rejections = _RejectionLog()
+
+
+def log_rejection(method: str, error: errors.FruitmapError) -> None:
+    """The short, rate-limited INFO line of a refused call (shared by every refusal)."""
+    _rejections.log(method, error)
 
 
 def translate_errors(method):

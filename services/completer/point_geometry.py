@@ -31,8 +31,9 @@ from fruitmap.map_resolution import FRUIT_VOXEL_M
 
 # The RMS spread of points uniform across a strip one submap voxel wide.
 MIN_CROSS_SPREAD_M = FRUIT_VOXEL_M / math.sqrt(12.0)
-# Points tested against each view, at most (evenly strided): the test is "none", so a subset
-# of a real fruit's points answers as all of them do, at a fixed cost for a 5M-point request.
+# Points tested against each view first (evenly strided): a subset of a real fruit's points
+# answers as all of them do, at a fixed cost for a 5M-point request; only a view the subset
+# misses is tested with every point before it is refused.
 MAX_VIEW_TEST_POINTS = 4096
 
 
@@ -87,7 +88,10 @@ def check_views_see_points(
     subset = points[:: max(1, math.ceil(len(points) / MAX_VIEW_TEST_POINTS))]
     reach_m = 2.0 * radius_bound_m
     for i, view in enumerate(views):
-        if points_in_view(subset, view, reach_m) == 0:
+        # The subset answers for a real fruit's points; all of them decide a refusal.
+        if points_in_view(subset, view, reach_m) == 0 and (
+            len(subset) == len(points) or points_in_view(points, view, reach_m) == 0
+        ):
             raise InvalidArgumentError(
                 f"views[{i}]: none of the points projects into this view within "
                 f"{reach_m * 100:g} cm (the species' diameter) of the depth it measured on the "

@@ -74,7 +74,7 @@ def check(estimate: MemoryEstimate) -> None:
             f"request: {estimate.pixels} pixels and {estimate.points} points would take about "
             f"{estimate.bytes / MiB:.0f} MiB to complete ({BYTES_PER_PIXEL} bytes a pixel, "
             f"{BYTES_PER_LARGEST_VIEW_PIXEL} more for the largest view's, {BYTES_PER_POINT} a "
-            "point), more than the {MAX_REQUEST_MEMORY_BYTES / MiB:.0f} MiB "
+            f"point), more than the {MAX_REQUEST_MEMORY_BYTES / MiB:.0f} MiB "
             "a request may use; send fewer or smaller views, or fewer points (a 3 mm submap of "
             "one fruit holds a few thousand)",
             reason="REQUEST_TOO_LARGE",
