@@ -5,7 +5,9 @@ kind: Deployment
 metadata:
   name: fruitmap-completer
 spec:
-  replicas: 3
+  # One core and one slot per pod, more pods: the measured best on a shared node
+  # (docs/operations.md, "Threads, slots and workers per host").
+  replicas: 6
   selector:
     matchLabels: {app: fruitmap-completer}
   template:
@@ -21,13 +23,14 @@ spec:
           args: ["serve", "completer", "--host", "0.0.0.0", "--port", "50051",
                  "--metrics-port", "9101", "--log-format", "json"]
           env:
-            - {name: FRUITMAP_COMPLETER_MAX_CONCURRENT_REQUESTS, value: "2"}
+            - {name: FRUITMAP_COMPLETER_MAX_CONCURRENT_REQUESTS, value: "1"}
             - {name: FRUITMAP_COMPLETER_TORCH_THREADS, value: "1"}
             - {name: FRUITMAP_COMPLETER_GRACE_S, value: "20"}
           ports: [{containerPort: 50051, name: grpc}, {containerPort: 9101, name: metrics}]
           resources:
-            requests: {cpu: "2", memory: 2Gi}
-            limits: {cpu: "2", memory: 4Gi}
+            # idle 310 MiB + at most 1 GiB for the one request (docs/operations.md, "Work budget")
+            requests: {cpu: "1", memory: 1536Mi}
+            limits: {cpu: "1", memory: 2Gi}
           # Kubernetes' built-in gRPC probe speaks grpc.health.v1: ready only once priors are loaded.
           readinessProbe:
             grpc: {port: 50051}
