@@ -25,6 +25,7 @@ from fruitmap.cli.serve import _flags
 from fruitmap.clients.completer_client import CompleterClient
 from fruitmap.clients.mapper_client import MapperClient
 from fruitmap.completer.prior_store import PriorStore
+from fruitmap.completer.request_codec import request_from_input
 from fruitmap.completer.server import build_completer_server
 from fruitmap.config import CompleterSettings, MapperSettings, load_settings
 from fruitmap.errors import FailedPreconditionError, UnavailableError
@@ -131,6 +132,29 @@ def test_undecodable_and_unknown_methods_are_counted_without_a_label_per_name(co
     assert value(samples, "fruitmap_rpc_requests_total", **complete) >= 1
     methods = {dict(labels).get("method") for _, labels in samples}
     assert not any("NoSuchMethod" in (m or "") for m in methods)
+
+
+def test_a_completion_past_its_deadline_ends_quietly(completer, caplog):
+    """The client's deadline passes mid-fit: the worker stops at its next check and the call
+    ends DEADLINE_EXCEEDED, without an error line or a traceback in the server's log."""
+    server, _, _ = completer
+    slow = sphere_input(max_iterations=300, rotation_hypotheses=8, relative_decrease_tolerance=0.0)
+    request = request_from_input(slow)
+    with (
+        caplog.at_level(logging.INFO),
+        grpc.insecure_channel(f"127.0.0.1:{server.port}") as channel,
+    ):
+        stub = completer_pb2_grpc.CompleterServiceStub(channel)
+        with pytest.raises(grpc.RpcError) as caught:
+            stub.Complete(request, timeout=0.5)
+        assert caught.value.code() == grpc.StatusCode.DEADLINE_EXCEEDED
+        # the slot comes back once the fit has stopped: the worker answers the next call
+        assert wait_until(lambda: server_info_active(stub) == 0)
+    assert not [r for r in caplog.records if r.levelno >= logging.ERROR]
+
+
+def server_info_active(stub) -> int:
+    return stub.GetServerInfo(completer_pb2.GetServerInfoRequest(), timeout=5).active_requests
 
 
 def test_a_completion_fills_the_phase_histograms(completer):

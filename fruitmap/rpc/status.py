@@ -111,9 +111,11 @@ def retry_delay_s_from(rpc_error: grpc.RpcError) -> float | None:
 def _abort(context: grpc.ServicerContext, error: Exception, method: str):
     if context.code() not in (None, grpc.StatusCode.OK):
         raise error  # the servicer already aborted with its own status: keep it
-    if isinstance(error, grpc.RpcError) or not context.is_active():
+    if isinstance(error, grpc.RpcError) and not context.is_active():
         # The call itself ended (a client that cancelled its stream breaks the request
-        # iterator): its status is gRPC's (CANCELLED), not an internal error to log.
+        # iterator): its status is gRPC's (CANCELLED), not an internal error to log. Anything
+        # else is aborted below even when the client has gone: gRPC then drops it quietly,
+        # where a raised exception would be logged with its traceback.
         raise error
     if isinstance(error, errors.FruitmapError):
         _rejections.log(method, error)
