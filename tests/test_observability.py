@@ -134,19 +134,25 @@ def test_undecodable_and_unknown_methods_are_counted_without_a_label_per_name(co
     assert not any("NoSuchMethod" in (m or "") for m in methods)
 
 
-def test_a_completion_past_its_deadline_ends_quietly(completer, caplog):
+def test_a_completion_past_its_deadline_ends_quietly(completer, caplog, monkeypatch):
     """The client's deadline passes mid-fit: the worker stops at its next check and the call
     ends DEADLINE_EXCEEDED, without an error line or a traceback in the server's log."""
-    server, _, _ = completer
-    slow = sphere_input(max_iterations=300, rotation_hypotheses=8, relative_decrease_tolerance=0.0)
-    request = request_from_input(slow)
+    server, servicer, _ = completer
+
+    def a_fit_that_only_checks(complete_fn, inp, prior, stop_check):
+        while True:  # as the LM loop between iterations, on any machine's speed
+            stop_check()
+            time.sleep(0.01)
+
+    monkeypatch.setattr(servicer, "run_completion", a_fit_that_only_checks)
+    request = request_from_input(sphere_input())
     with (
         caplog.at_level(logging.INFO),
         grpc.insecure_channel(f"127.0.0.1:{server.port}") as channel,
     ):
         stub = completer_pb2_grpc.CompleterServiceStub(channel)
         with pytest.raises(grpc.RpcError) as caught:
-            stub.Complete(request, timeout=0.5)
+            stub.Complete(request, timeout=0.3)
         assert caught.value.code() == grpc.StatusCode.DEADLINE_EXCEEDED
         # the slot comes back once the fit has stopped: the worker answers the next call
         assert wait_until(lambda: server_info_active(stub) == 0)
