@@ -550,6 +550,18 @@ def test_a_file_that_is_not_pem_fails_the_start_naming_only_the_file(tmp_path, p
     assert "private all the same" not in caught.value.message
 
 
+def test_a_key_that_is_not_the_certificate_s_fails_the_start_naming_both_files(pki):
+    certificate, _ = pki.server
+    _, other_key = pki.robot_1  # a valid PEM key, of another certificate
+    with (
+        pytest.raises(errors.InvalidArgumentError) as caught,
+        completer_server(tls_cert=certificate, tls_key=other_key),
+    ):
+        pass
+    assert caught.value.reason == "BAD_TLS_FILE"
+    assert certificate in caught.value.message and other_key in caught.value.message
+
+
 def test_serve_mapper_takes_its_own_and_its_completers_security_options(
     monkeypatch, pki, token_file
 ):

@@ -24,6 +24,7 @@ from grpc_health.v1 import health, health_pb2, health_pb2_grpc
 from grpc_reflection.v1alpha import reflection
 from prometheus_client import CollectorRegistry
 
+from fruitmap import errors
 from fruitmap.rpc.auth import BearerTokenInterceptor
 from fruitmap.rpc.ending_health import EndingHealthServicer
 from fruitmap.rpc.metrics import RpcMetrics, start_metrics_endpoint
@@ -124,7 +125,18 @@ class FruitmapServer:
         self._set_health(health_pb2.HealthCheckResponse.NOT_SERVING)
         address = f"{options.host}:{options.port}"
         if options.tls is not None:
-            self.port = self._server.add_secure_port(address, options.tls.credentials())
+            credentials = options.tls.credentials()  # unreadable or non-PEM files: BAD_TLS_FILE
+            try:
+                self.port = self._server.add_secure_port(address, credentials)
+            except RuntimeError:
+                # gRPC says only "Failed to bind": a key that is not the certificate's is the
+                # usual cause, a taken port the other.
+                raise errors.InvalidArgumentError(
+                    f"could not serve TLS on {address} with certificate {options.tls.cert_file}"
+                    f" and key {options.tls.key_file}: the key must be the certificate's (or "
+                    "the port is taken)",
+                    reason="BAD_TLS_FILE",
+                ) from None
         else:
             self.port = self._server.add_insecure_port(address)
         if self.port == 0:
