@@ -102,6 +102,16 @@ class MapperSettings(ServerSettings):
         2, ge=1, le=256, description="completions in flight per session"
     )
     device: str = Field("cpu", description="torch device of the in-process completer")
+    # The species the mapper knows beside the shipped ones (services/mapper/species_table.py):
+    # the definitions the prior files of priors_dir carry (which the in-process completer also
+    # serves), then those of species_definitions, which win.
+    priors_dir: str = Field(
+        "", description="folder of *.pt prior files whose species the mapper knows too"
+    )
+    species_definitions: list[str] = Field(
+        default_factory=list,
+        description="species definition files (YAML or JSON) the mapper knows too",
+    )
     # How the mapper reaches its completer workers (fruitmap.rpc.client_security); no
     # FRUITMAP_TOKEN fallback: the tokens a mapper accepts are not the one it sends.
     completer_tls: bool = Field(False, description="TLS to the completers (system CAs)")

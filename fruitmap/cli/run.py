@@ -58,6 +58,9 @@ def register(subparsers) -> None:
         help="associate fruits through the ground truth's labels (synthetic data only)",
     )
     run.add_argument("--no-completion", action="store_true", help="map only; fruits stay frozen")
+    from fruitmap.cli.serve import add_species_arguments
+
+    add_species_arguments(run, completer="the completer in this process (not --completer's)")
     run.set_defaults(func=_run)
 
     evaluate = subparsers.add_parser(
@@ -108,7 +111,12 @@ def _completer(args, needed: bool = True):
         checked_device(args.device)
         torch.set_num_threads(args.threads)
     security = client_security_from_args(args) if args.completer else None
-    completer = make_completer(args.completer, device=args.device, security=security)
+    completer = make_completer(
+        args.completer,
+        device=args.device,
+        security=security,
+        priors_dir=getattr(args, "priors_dir", None) or "",
+    )
     try:
         yield completer
     finally:
@@ -117,15 +125,18 @@ def _completer(args, needed: bool = True):
 
 def _run(args: argparse.Namespace) -> int:
     from fruitmap.mapper.pipeline import run_sequence
+    from fruitmap.mapper.species_table import mapper_species
 
     if args.mapper:
         return _run_remote(args)
     settings = _settings(args)
+    species = mapper_species(args.species_definitions or (), args.priors_dir or "")
     with _completer(args, needed=not args.no_completion) as completer:
         summary = run_sequence(
             args.dataset,
             args.out,
             perfect_tracking=args.perfect_tracking,
+            species=species,
             **_run_options(args, settings, completer),
         )
     statuses = ", ".join(f"{n} {s}" for s, n in sorted(summary.statuses.items())) or "none"
@@ -149,11 +160,18 @@ def _run_remote(args: argparse.Namespace) -> int:
     from fruitmap.errors import InvalidArgumentError
     from fruitmap.mapper.settings import parse_map_params
 
-    for flag in ("completer", "perfect_tracking", "no_completion"):
+    flags = {
+        "completer": "--completer",
+        "perfect_tracking": "--perfect-tracking",
+        "no_completion": "--no-completion",
+        "priors_dir": "--priors-dir",
+        "species_definitions": "--species-definition",
+    }
+    for flag, option in flags.items():
         if getattr(args, flag):
             raise InvalidArgumentError(
-                f"--{flag.replace('_', '-')} does not go with --mapper: the mapper server "
-                "decides (fruitmap serve mapper --completer ...)",
+                f"{option} does not go with --mapper: the mapper server decides (fruitmap "
+                "serve mapper --completer ... --priors-dir ... --species-definition ...)",
                 reason="BAD_ARG",
             )
     security = client_security_from_args(args)

@@ -7,6 +7,25 @@ import argparse
 from fruitmap.cli.client_options import add_client_security_arguments, client_security_dests
 
 
+def add_species_arguments(parser: argparse.ArgumentParser, *, completer: str) -> None:
+    """--priors-dir and --species-definition: the species a mapper knows beside the shipped
+    ones (fruitmap.mapper.species_table)."""
+    parser.add_argument(
+        "--priors-dir",
+        metavar="DIR",
+        help="the mapper knows the species of every *.pt prior file in DIR (their definitions), "
+        f"and {completer} serves them",
+    )
+    parser.add_argument(
+        "--species-definition",
+        action="append",
+        dest="species_definitions",
+        metavar="FILE",
+        help="a species definition file (YAML or JSON) the mapper knows; wins over a prior "
+        "file's definition of the same name (repeatable)",
+    )
+
+
 def _add_common(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--config", help="YAML config file (section `completer:` / `mapper:`)")
     parser.add_argument(
@@ -109,6 +128,7 @@ def register(subparsers) -> None:
         "--completion-workers", type=int, help="completions in flight per session (default 2)"
     )
     mapper.add_argument("--device", help="torch device of the in-process completer")
+    add_species_arguments(mapper, completer="the in-process completer")
     add_client_security_arguments(
         mapper, prefix="completer-", server="the completers (--completer)", token_env=False
     )
@@ -175,6 +195,8 @@ def _run_mapper(args) -> int:
         "max_sessions",
         "completion_workers",
         "device",
+        "priors_dir",
+        "species_definitions",
         *client_security_dests("completer-"),
     )
     settings = load_settings(MapperSettings, args.config, **_flags(args, names))

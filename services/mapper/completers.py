@@ -21,11 +21,15 @@ class Completer(Protocol):
 
 
 class InProcessCompleter:
-    """The completer pipeline in this process (the embedded default); priors load on first use."""
+    """The completer pipeline in this process (the embedded default); priors load on first use:
+    the shipped ones, every *.pt of `priors_dir`, then `prior_files` (PriorStore.load)."""
 
-    def __init__(self, *, device: str = "cpu", prior_files: tuple[str, ...] = ()):
+    def __init__(
+        self, *, device: str = "cpu", prior_files: tuple[str, ...] = (), priors_dir: str = ""
+    ):
         self._device = device
         self._prior_files = tuple(prior_files)
+        self._priors_dir = str(priors_dir or "")
         self._store = None
         self._lock = threading.Lock()
 
@@ -34,7 +38,9 @@ class InProcessCompleter:
             if self._store is None:
                 from fruitmap.completer.prior_store import PriorStore
 
-                self._store = PriorStore.load(list(self._prior_files), device=self._device)
+                self._store = PriorStore.load(
+                    list(self._prior_files), device=self._device, priors_dir=self._priors_dir
+                )
         return self._store.get(species)
 
     def complete(self, inp: CompletionInput) -> CompletionResult:
@@ -82,10 +88,15 @@ class NoCompleter:
 
 
 def make_completer(
-    addresses: str | list[str] | None, *, device: str = "cpu", security=None
+    addresses: str | list[str] | None,
+    *,
+    device: str = "cpu",
+    security=None,
+    priors_dir: str = "",
 ) -> Completer:
-    """Remote workers when addresses are given (reached with `security`, a ClientSecurity),
-    else the in-process completer."""
+    """Remote workers when addresses are given (reached with `security`, a ClientSecurity;
+    they serve their own priors), else the in-process completer, which also serves the prior
+    files of `priors_dir`."""
     if addresses:
         return RemoteCompleter(addresses, security=security)
-    return InProcessCompleter(device=device)
+    return InProcessCompleter(device=device, priors_dir=priors_dir)

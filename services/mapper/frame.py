@@ -3,6 +3,7 @@ the map (a rejected frame changes nothing; the next one is integrated as usual).
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -49,14 +50,14 @@ def depth_from_units(depth_units: np.ndarray, depth_scale: float) -> np.ndarray:
     return depth_units.astype(np.float32) / np.float32(depth_scale)
 
 
-# Segmenter class -> species, from the definitions' segmenter_classes (a species' own name is
-# always one of its classes).
+# Segmenter class -> species of the shipped definitions' segmenter_classes (a species' own name
+# is always one of its classes); a Mapper uses its own table (species_table.py).
 CLASS_SPECIES = species_by_class(SPECIES.values())
 
 
-def species_for_class(name: str, classes: dict[str, str] | None = None) -> str:
+def species_for_class(name: str, classes: Mapping[str, str] | None = None) -> str:
     """The species segmenter class `name` means, by `classes` (default: the shipped species'
-    definitions); UNKNOWN_CLASS names the known classes."""
+    definitions; a mapper passes its SpeciesTable's); UNKNOWN_CLASS names the known classes."""
     classes = CLASS_SPECIES if classes is None else classes
     if name in classes:
         return classes[name]
@@ -104,8 +105,9 @@ def _check_depth(depth: np.ndarray) -> None:
         )
 
 
-def validate_frame(frame: MapperFrame) -> dict[int, str]:
-    """{label: species} of the frame's instances, or a typed error naming what is wrong."""
+def validate_frame(frame: MapperFrame, classes: Mapping[str, str] | None = None) -> dict[int, str]:
+    """{label: species} of the frame's instances by `classes` (segmenter class -> species;
+    default: the shipped species'), or a typed error naming what is wrong."""
     if not np.isfinite(frame.timestamp_s):
         raise _bad("timestamp_s must be finite", "BAD_TIMESTAMP")
     _check_intrinsics(np.asarray(frame.K, dtype=np.float64))
@@ -134,7 +136,10 @@ def validate_frame(frame: MapperFrame) -> dict[int, str]:
         raise _bad(
             f"instance labels without a class: {missing[:20]}", "MISSING_CLASS", labels=missing[:20]
         )
-    return {int(label): species_for_class(frame.instance_classes[int(label)]) for label in labels}
+    return {
+        int(label): species_for_class(frame.instance_classes[int(label)], classes)
+        for label in labels
+    }
 
 
 def frame_from_sequence(sequence, index: int) -> MapperFrame:

@@ -26,10 +26,10 @@ from fruitmap.mapper.map.fruit_submap import FruitStatus, FruitSubmap
 from fruitmap.mapper.map.observations import ObservationRecord, select_views
 from fruitmap.mapper.map.panoptic_map import PanopticMap
 from fruitmap.mapper.settings import MapSettings
+from fruitmap.mapper.species_table import SpeciesTable
 from fruitmap.mapper.tracking.association import ProjectiveTracking, Tracker
 from fruitmap.mapper.tracking.detections import detections_in_frame
 from fruitmap.mapper.tracking.projective_iou import ProjectiveIouTracker, TrackTarget
-from fruitmap.species import species_info
 from fruitmap.view_crops import crop_view
 
 # A grey background when a frame comes without colour (the background keeps colour).
@@ -51,19 +51,21 @@ class FrameReport:
     timings_s: dict[str, float] = field(default_factory=dict)
 
 
-def make_tracker(settings: MapSettings, groundtruth_frame_labels=None) -> Tracker:
-    """The projective tracker, or the perfect one when the ground-truth labels are given."""
+def make_tracker(
+    settings: MapSettings, groundtruth_frame_labels=None, species: SpeciesTable | None = None
+) -> Tracker:
+    """The projective tracker (the largest fruit heights of `species`, default the shipped
+    species), or the perfect one when the ground-truth labels are given."""
     if groundtruth_frame_labels is not None:
         from fruitmap.mapper.tracking.ground_truth import GroundTruthTracker
 
         return GroundTruthTracker(groundtruth_frame_labels)
-    from fruitmap.species import SPECIES
-
+    species = species or SpeciesTable.shipped()
     return ProjectiveTracking(
         ProjectiveIouTracker(
             min_iou=settings.min_iou,
             depth_tolerance_voxels=settings.depth_tolerance_voxels,
-            max_fruit_height_m={name: info.height_range_m[1] for name, info in SPECIES.items()},
+            max_fruit_height_m=species.max_fruit_height_m,
             proximity_fraction=settings.proximity_fraction,
         )
     )
@@ -78,10 +80,14 @@ class Mapper:
         tracker: Tracker | None = None,
         completion_workers: int = 1,
         completion_params: CompletionParams | None = None,
+        species: SpeciesTable | None = None,
     ):
+        """`species`: the species this mapper knows (segmenter classes, largest heights,
+        radius bounds); default the shipped ones (species_table.py)."""
         self.settings = settings or MapSettings()
+        self.species = species or SpeciesTable.shipped()
         self.map = PanopticMap(self.settings)
-        self._tracker = tracker or make_tracker(self.settings)
+        self._tracker = tracker or make_tracker(self.settings, species=self.species)
         self._completion_params = completion_params or CompletionParams()
         self._lock = threading.RLock()
         self.frames_integrated = 0
@@ -98,7 +104,7 @@ class Mapper:
     def integrate(self, frame: MapperFrame) -> FrameReport:
         """Fuses one frame; a frame that fails validation raises and changes nothing."""
         start = time.perf_counter()
-        species_of_label = validate_frame(frame)
+        species_of_label = validate_frame(frame, self.species.class_species)
         detections = detections_in_frame(frame.instances, species_of_label)
         shape = frame.depth_m.shape
         t_validated = time.perf_counter()
@@ -176,7 +182,7 @@ class Mapper:
         view = crop_view(frame.K, frame.T_world_camera, frame.depth_m, detection.mask)
         surface = view.mask
         if self.settings.fruit_depth_band > 0:
-            band_m = self.settings.fruit_depth_band * species_info(submap.species).radius_bound_m
+            band_m = self.settings.fruit_depth_band * self.species.radius_bound_m(submap.species)
             surface = fruit_surface_pixels(view.mask, view.depth_m, band_m)
         masked = np.where(surface, view.depth_m, 0.0).astype(np.float32)
         x0, y0, x1, y1 = detection.box

@@ -129,11 +129,14 @@ def run_sequence(
     perfect_tracking: bool = False,
     progress: bool = False,
     completion_timeout_s: float | None = None,
+    species=None,
 ) -> RunSummary:
     """Maps every frame of sequence `folder`, completes every fruit, writes `out_dir`.
 
     `completer` None leaves the fruits frozen (ingest only). `perfect_tracking` associates
-    through the ground truth's labels (synthetic data; the evaluations' reference).
+    through the ground truth's labels (synthetic data; the evaluations' reference). `species`
+    (a fruitmap.mapper.species_table.SpeciesTable) the species the mapper knows; default the
+    shipped ones.
     """
     from fruitmap.sequence import Sequence
 
@@ -151,7 +154,11 @@ def run_sequence(
             )
         tracker = make_tracker(settings, groundtruth.frame_labels)
     mapper = Mapper(
-        settings, completer=completer, tracker=tracker, completion_workers=completion_workers
+        settings,
+        completer=completer,
+        tracker=tracker,
+        completion_workers=completion_workers,
+        species=species,
     )
     steps = dict.fromkeys(STEPS, 0.0)
     start = time.perf_counter()

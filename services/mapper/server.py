@@ -43,13 +43,23 @@ def _completer(settings: MapperSettings):
             addresses[0] if len(addresses) == 1 else addresses,
             security=completer_security(settings),
         )
-    return InProcessCompleter(device=settings.device)
+    return InProcessCompleter(device=settings.device, priors_dir=settings.priors_dir)
+
+
+def species_of(settings: MapperSettings):
+    """The species the mapper's sessions know: the shipped ones, the definitions in the prior
+    files of `priors_dir`, then those of the `species_definitions` files (species_table.py)."""
+    from fruitmap.mapper.species_table import mapper_species
+
+    return mapper_species(settings.species_definitions, settings.priors_dir)
 
 
 def build_mapper_server(
-    settings: MapperSettings, completer=None
+    settings: MapperSettings, completer=None, species=None
 ) -> tuple[FruitmapServer, MapperServicer]:
-    """A started mapper server, SERVING once its checkpointed sessions are restored."""
+    """A started mapper server, SERVING once its checkpointed sessions are restored; its
+    sessions know `species` (a SpeciesTable; default: species_of(settings))."""
+    species = species if species is not None else species_of(settings)  # bad files: no start
     options = ServerOptions(
         host=settings.host,
         port=settings.port,
@@ -70,6 +80,7 @@ def build_mapper_server(
             completion_workers=settings.completion_workers,
         ),
         completer,
+        species,
     )
     metrics = MapperMetrics()
     metrics.watch_sessions(registry, completer)

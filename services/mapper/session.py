@@ -257,15 +257,21 @@ class RegistrySettings:
 class SessionRegistry:
     """The sessions of one mapper server; the only owner of their Mappers."""
 
-    def __init__(self, settings: RegistrySettings, completer=None):
+    def __init__(self, settings: RegistrySettings, completer=None, species=None):
+        """`species`: the SpeciesTable every session's Mapper uses (default: the shipped
+        species; fruitmap.mapper.species_table)."""
         self.settings = settings
         self._completer = completer
+        self._species = species
         self._sessions: dict[str, Session] = {}
         self._lock = threading.Lock()
 
     def _mapper(self, settings: MapSettings) -> Mapper:
         return Mapper(
-            settings, completer=self._completer, completion_workers=self.settings.completion_workers
+            settings,
+            completer=self._completer,
+            completion_workers=self.settings.completion_workers,
+            species=self._species,
         )
 
     def _folder(self, session_id: str) -> Path | None:
