@@ -22,6 +22,7 @@ import numpy as np
 import trimesh
 
 from fruitmap.errors import InvalidArgumentError
+from fruitmap.priors.augmentation import AugmentationConfig, augment_shapes
 from fruitmap.priors.prior import ShapePrior
 from fruitmap.species import SPECIES
 from fruitmap.species_definition import SpeciesDefinition
@@ -95,8 +96,12 @@ def train_prior(
     radius_bound_m: float | None = None,
     clamp_distance_m: float | None = None,
     definition: SpeciesDefinition | None = None,
+    augmentation: AugmentationConfig | None = None,
 ) -> ShapePrior:
     """Train a prior of `species` on `meshes` (object frame, metres, watertight).
+
+    `augmentation` adds `per_shape` deformed and mixed shapes per mesh
+    (fruitmap.priors.augmentation) within the definition's size ranges; it needs a definition.
 
     `source` describes the training set for the file's metadata (e.g. "procedural sweet_pepper
     seeds 0..119"). `on_epoch(epoch, mean_loss)` is called after every epoch. `definition` (the
@@ -123,6 +128,15 @@ def train_prior(
         )
     started = time.perf_counter()
     radius_m, clamp_m = float(radius_bound_m), float(clamp_distance_m)
+    given_shapes = len(meshes)
+    if augmentation is not None and augmentation.per_shape > 0:
+        if definition is None:
+            raise InvalidArgumentError(
+                "augmentation keeps shapes within a species definition's size ranges: give "
+                "a definition",
+                reason="BAD_ARG",
+            )
+        meshes = list(meshes) + augment_shapes(meshes, definition, augmentation)
 
     # 1. SDF samples per shape (cached), stacked into (S, M, 3) and (S, M).
     samples = [
@@ -210,6 +224,8 @@ def train_prior(
     cov = np.atleast_2d(cov) + 1e-8 * np.eye(decoder.latent_size)
     training = {
         "shapes": n_shapes,
+        "given_shapes": given_shapes,
+        "augmentation": None if augmentation is None else augmentation.to_json(),
         "source": source,
         "samples_per_shape": int(n_samples),
         "epochs": config.epochs,
