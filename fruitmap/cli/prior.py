@@ -43,11 +43,49 @@ def register(subparsers) -> None:
     train.add_argument("--skip", type=int, help="skip-connection layer (default none)")
     train.add_argument("--radius-bound", type=float, help="metres; default from the species")
     train.add_argument("--clamp", type=float, help="metres; default from the species")
+    train.add_argument(
+        "--augment",
+        type=int,
+        default=0,
+        metavar="N",
+        help="add N deformed or mixed shapes per training shape (fruitmap.priors.augmentation;"
+        " default 0)",
+    )
     train.add_argument("--seed", type=int, default=0)
     train.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
     train.add_argument("--device", default="cpu")
     train.add_argument("--no-progress", action="store_true")
     train.set_defaults(func=run_train)
+
+    loo = which.add_parser(
+        "loo",
+        help="leave-one-out over scans: train without each one, with and without augmentation, "
+        "and fit the one left out",
+        description=(
+            "For each scan in turn, train priors on the others (one per --augment count, equal"
+            " optimiser steps) and fit the held-out scan at known pose (chamfer, F-score, "
+            "equatorial diameter error); with --partial-cases also complete it from partial "
+            "views (1 and 5 views) beside the naive diameter estimates."
+        ),
+    )
+    loo.add_argument("--species", required=True, help="species name of the priors")
+    loo.add_argument("--definition", metavar="FILE", help="species definition (default: derived)")
+    loo.add_argument("--meshes", metavar="DIR", required=True, help="the scans")
+    _add_mesh_filters(loo)
+    loo.add_argument("--steps", type=int, default=1500, help="optimiser steps per prior")
+    loo.add_argument(
+        "--augment",
+        type=int,
+        action="append",
+        help="new shapes per training scan, one prior each (repeatable; default 0 and 12)",
+    )
+    loo.add_argument("--partial-cases", type=int, default=0, help="per view count (default 0)")
+    loo.add_argument("--width", type=int, help="hidden width (default 128)")
+    loo.add_argument("--seed", type=int, default=0)
+    loo.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
+    loo.add_argument("--device", default="cpu")
+    loo.add_argument("--out", required=True, help="folder for loo.json, loo.md and the priors")
+    loo.set_defaults(func=run_loo)
 
     listing = which.add_parser("list", help="the shipped priors and their metadata")
     listing.add_argument("--json", action="store_true", help="machine-readable output")
@@ -171,6 +209,7 @@ def _derived_definition_path(args) -> Path:
 def run_train(args) -> int:
     import torch
 
+    from fruitmap.priors.augmentation import AugmentationConfig
     from fruitmap.priors.train import TrainingConfig, train_prior
 
     torch.set_num_threads(args.threads)
@@ -191,6 +230,9 @@ def run_train(args) -> int:
         "points_per_shape": args.points_per_shape,
     }
     config = TrainingConfig(seed=args.seed, **{k: v for k, v in overrides.items() if v})
+    if args.augment < 0:
+        raise InvalidArgumentError("--augment must be >= 0", reason="BAD_ARG")
+    augmentation = AugmentationConfig(per_shape=args.augment, seed=args.seed)
     architecture = {
         k: v
         for k, v in {"hidden_width": args.width, "hidden_layers": args.layers}.items()
@@ -209,6 +251,7 @@ def run_train(args) -> int:
         radius_bound_m=args.radius_bound,
         clamp_distance_m=args.clamp,
         definition=definition,
+        augmentation=augmentation if args.augment else None,
     )
     path = prior.save(args.out)
     if derived:
@@ -222,7 +265,8 @@ def run_train(args) -> int:
         )
     t = prior.training
     print(
-        f"wrote {path} ({path.stat().st_size / 1024:.0f} KiB): {t['shapes']} shapes, "
+        f"wrote {path} ({path.stat().st_size / 1024:.0f} KiB): {t['shapes']} shapes "
+        f"({t['given_shapes']} given), "
         f"{t['epochs']} epochs, final L1 {t['final_l1_mm']:.3f} mm, {t['duration_s']:.0f} s"
     )
     return 0
@@ -332,4 +376,39 @@ def run_eval(args) -> int:
     if args.markdown:
         Path(args.markdown).parent.mkdir(parents=True, exist_ok=True)
         Path(args.markdown).write_text(table)
+    return 0
+
+
+def run_loo(args) -> int:
+    import torch
+
+    from fruitmap.priors.leave_one_out import LeaveOneOutConfig, leave_one_out, summary_markdown
+    from fruitmap.priors.train import TrainingConfig
+    from fruitmap.shapes.scan_import import import_scan
+    from fruitmap.species_definition import read_definition
+
+    torch.set_num_threads(args.threads)
+    paths = _mesh_files(args)
+    meshes = [import_scan(p, units=args.units, up_axis=args.up_axis) for p in paths]
+    config = LeaveOneOutConfig(
+        steps=args.steps,
+        augment=tuple(args.augment or (0, 12)),
+        partial_cases=args.partial_cases,
+        training=TrainingConfig(seed=args.seed),
+        architecture={"hidden_width": args.width} if args.width else None,
+        device=args.device,
+    )
+    definition = read_definition(args.definition) if args.definition else None
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    result = leave_one_out(
+        args.species, meshes, [p.name for p in paths], config, definition=definition, out_dir=out
+    )
+    result["command"] = "fruitmap prior loo " + " ".join(
+        f"{k}={v}" for k, v in sorted(vars(args).items()) if k != "func"
+    )
+    (out / "loo.json").write_text(json.dumps(result, indent=2))
+    table = summary_markdown(result)
+    (out / "loo.md").write_text(table)
+    print(table, end="")
     return 0

@@ -92,7 +92,22 @@ def evaluate_mesh_fit(prior: ShapePrior, mesh, seed: int, protocol: FitProtocol)
     metrics = shape_metrics(
         predicted, mesh, n_points=protocol.metric_points, rng=np.random.default_rng(seed)
     )
-    return {**metrics, "iterations": fit.iterations, "fit_s": fit_s}
+    true_mm, fitted_mm = (_diameter_mm(m) for m in (mesh, predicted))
+    return {
+        **metrics,
+        "true_diameter_mm": true_mm,
+        "diameter_mm": fitted_mm,
+        "diameter_error_mm": abs(fitted_mm - true_mm),
+        "iterations": fit.iterations,
+        "fit_s": fit_s,
+    }
+
+
+def _diameter_mm(mesh) -> float:
+    """Equatorial diameter (fruitmap.geometry.fruit_size) of an object-frame mesh, in mm."""
+    from fruitmap.geometry.fruit_size import fruit_size
+
+    return 1000.0 * fruit_size(mesh.vertices, mesh.faces, np.eye(4)).equatorial_diameter_m
 
 
 def evaluate_meshes(
@@ -103,7 +118,15 @@ def evaluate_meshes(
     rows = []
     for index, (mesh, name) in enumerate(zip(meshes, names, strict=True)):
         rows.append({"name": name, **evaluate_mesh_fit(prior, mesh, index, protocol)})
-    keys = ("chamfer_mm", "precision", "recall", "fscore", "iterations", "fit_s")
+    keys = (
+        "chamfer_mm",
+        "precision",
+        "recall",
+        "fscore",
+        "diameter_error_mm",
+        "iterations",
+        "fit_s",
+    )
     summary = {key: float(np.mean([row[key] for row in rows])) for key in keys}
     summary["chamfer_mm_median"] = float(np.median([row["chamfer_mm"] for row in rows]))
     summary["chamfer_mm_max"] = float(np.max([row["chamfer_mm"] for row in rows]))
