@@ -16,6 +16,7 @@ BENCH_MODULES = [
     "fruitmap.cli.bench_mapper",
     "fruitmap.cli.bench_rows",
     "fruitmap.cli.bench_service",
+    "fruitmap.cli.bench_size",
 ]
 
 

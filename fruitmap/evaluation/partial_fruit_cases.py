@@ -18,7 +18,11 @@ Each case is one fruit as the completer meets it after mapping:
 - "mapper-like" points: the masked pixels of all views back-projected with their noisy depth
   and averaged per 3 mm voxel, as a 3 mm fruit TSDF would return them.
 
-`visibility` is the fraction of 4000 surface samples that at least one view sees unoccluded.
+`visibility` is the fraction of 4000 surface samples that at least one view sees unoccluded;
+`unoccluded` is, per view, the share of the samples the view would see without leaves that it
+sees with them (how much of the fruit's visible side the leaves leave in view), averaged over
+the views. A set can target either measure (`make_case(..., target="unoccluded")`): one view
+sees at most about half the surface, so single-view sets spread the unoccluded share instead.
 """
 
 from __future__ import annotations
@@ -40,6 +44,8 @@ VIEWS = 5
 # Offset into SCENE_SEEDS, so these fruits differ from the synthetic rows' fruits.
 SEED_OFFSET = 50_000
 CAMERA_DISTANCE_M = {"sweet_pepper": (0.40, 0.70), "strawberry": (0.25, 0.45)}
+# Any other species (e.g. apples, whose size is near the pepper's).
+DEFAULT_CAMERA_DISTANCE_M = CAMERA_DISTANCE_M["sweet_pepper"]
 VISIBILITY_RANGE = (0.30, 0.90)
 _FRUIT = 0  # geometry id of the fruit in the ray-casting scene
 # Largest extent of a given shape: a fruit these cameras (0.25-0.7 m away, 640 x 480,
@@ -60,6 +66,7 @@ class PartialFruitCase:
     inp: CompletionInput
     visibility: float
     shape_source: str = "procedural"  # "procedural" or the file a given shape came from
+    unoccluded: float = 0.0  # mean over the views of the visible side's unoccluded share
 
 
 def _random_rotation(rng: np.random.Generator, max_tilt_deg: float) -> np.ndarray:
@@ -105,7 +112,8 @@ def _scene(fruit: trimesh.Trimesh, leaves, background):
     import open3d as o3d
 
     scene = o3d.t.geometry.RaycastingScene()
-    for vertices, faces in [(fruit.vertices, fruit.faces), *[leaf for leaf in leaves], background]:
+    parts = [(fruit.vertices, fruit.faces), *leaves] + ([] if background is None else [background])
+    for vertices, faces in parts:
         scene.add_triangles(
             o3d.core.Tensor(np.asarray(vertices, np.float32)),
             o3d.core.Tensor(np.asarray(faces, np.uint32)),
@@ -124,16 +132,28 @@ def _cast(scene, origins: np.ndarray, directions: np.ndarray):
     return t, geometry
 
 
+def _seen_from(scene, samples: np.ndarray, eye: np.ndarray) -> np.ndarray:
+    """Which surface samples the eye sees (the first hit along its ray is the sample)."""
+    directions = samples - eye
+    distance = np.linalg.norm(directions, axis=1)
+    t, geometry = _cast(scene, np.broadcast_to(eye, samples.shape), directions / distance[:, None])
+    return (geometry == _FRUIT) & (np.abs(t - distance) < 1.5e-3)
+
+
 def _visibility(scene, samples: np.ndarray, eyes: list[np.ndarray]) -> float:
     seen = np.zeros(len(samples), dtype=bool)
     for eye in eyes:
-        directions = samples - eye
-        distance = np.linalg.norm(directions, axis=1)
-        t, geometry = _cast(
-            scene, np.broadcast_to(eye, samples.shape), directions / distance[:, None]
-        )
-        seen |= (geometry == _FRUIT) & (np.abs(t - distance) < 1.5e-3)
+        seen |= _seen_from(scene, samples, eye)
     return float(seen.mean())
+
+
+def _unoccluded(scene, fruit_only, samples: np.ndarray, eyes: list[np.ndarray]) -> float:
+    shares = []
+    for eye in eyes:
+        own_side = _seen_from(fruit_only, samples, eye)
+        seen = _seen_from(scene, samples, eye) & own_side
+        shares.append(seen.sum() / max(int(own_side.sum()), 1))
+    return float(np.mean(shares))
 
 
 def _render(scene, T_world_camera: np.ndarray, K: np.ndarray):
@@ -171,11 +191,12 @@ def _segmenter_mask(rng, fruit: np.ndarray) -> np.ndarray:
     return image.astype(bool)
 
 
-def _camera_arc(rng, species: str, centre: np.ndarray):
-    """A robot in the aisle (y < 0) passing the fruit: VIEWS eyes on a horizontal arc."""
-    distance_m = rng.uniform(*CAMERA_DISTANCE_M[species])
-    span = np.radians(rng.uniform(40.0, 160.0))
-    azimuths = -np.pi / 2 + rng.uniform(-0.3, 0.3) + np.linspace(-span / 2, span / 2, VIEWS)
+def _camera_arc(rng, species: str, centre: np.ndarray, views: int = VIEWS):
+    """A robot in the aisle (y < 0) passing the fruit: `views` eyes on a horizontal arc (one
+    view: the arc's middle)."""
+    distance_m = rng.uniform(*CAMERA_DISTANCE_M.get(species, DEFAULT_CAMERA_DISTANCE_M))
+    span = np.radians(rng.uniform(40.0, 160.0)) if views > 1 else 0.0
+    azimuths = -np.pi / 2 + rng.uniform(-0.3, 0.3) + np.linspace(-span / 2, span / 2, views)
     height = rng.uniform(-0.1, 0.15)
     eyes = [
         centre + distance_m * np.array([np.cos(a), np.sin(a), height]) / np.hypot(1.0, height)
@@ -192,10 +213,15 @@ def make_case(
     first: int = 0,
     shape: trimesh.Trimesh | None = None,
     shape_source: str = "procedural",
+    *,
+    views: int = VIEWS,
+    target: str = "visibility",
 ) -> PartialFruitCase:
     """Case `index` of a set of `count` starting at case number `first`: its visibility target
     is spread over 30-90 % within the set, its seed is the case number's. `shape` (object frame,
-    metres) replaces the procedural true shape; pose, leaves and views are drawn the same way."""
+    metres) replaces the procedural true shape; pose, leaves and views are drawn the same way.
+    `views` cameras on the arc; `target` is the measure spread over 30-90 %: "visibility" or
+    "unoccluded" (see the module docstring)."""
     from fruitmap.evaluation.metrics import sample_surface
     from fruitmap.shapes.procedural import generate_fruit
     from fruitmap.view_crops import crop_view
@@ -212,21 +238,30 @@ def make_case(
     centre = T_world_object[:3, 3]
 
     samples = sample_surface(fruit, 4000, rng)
-    target = VISIBILITY_RANGE[0] + (VISIBILITY_RANGE[1] - VISIBILITY_RANGE[0]) * (
+    if target not in ("visibility", "unoccluded"):
+        raise ValueError(f"target must be 'visibility' or 'unoccluded', got {target!r}")
+    goal = VISIBILITY_RANGE[0] + (VISIBILITY_RANGE[1] - VISIBILITY_RANGE[0]) * (
         (index + 0.5) / count
     )
+    fruit_only = _scene(fruit, [], None)
     best = None
     for _attempt in range(60):
-        eyes, towards_camera = _camera_arc(rng, species, centre)
+        eyes, towards_camera = _camera_arc(rng, species, centre, views)
         background = _ellipse(centre - 0.5 * towards_camera, towards_camera, 2.0, 2.0, 8)
         leaves = _leaves(rng, centre, towards_camera, radius_m, int(rng.integers(0, 7)))
-        visibility = _visibility(_scene(fruit, leaves, background), samples, eyes)
-        if best is None or abs(visibility - target) < abs(best[3] - target):
-            best = (eyes, background, leaves, visibility)
-        if abs(visibility - target) < 0.04:
+        scene = _scene(fruit, leaves, background)
+        if target == "visibility":
+            measure = _visibility(scene, samples, eyes)
+        else:
+            measure = _unoccluded(scene, fruit_only, samples, eyes)
+        if best is None or abs(measure - goal) < abs(best[3] - goal):
+            best = (eyes, background, leaves, measure)
+        if abs(measure - goal) < 0.04:
             break
-    eyes, background, leaves, visibility = best
+    eyes, background, leaves, _ = best
     scene = _scene(fruit, leaves, background)
+    visibility = _visibility(scene, samples, eyes)
+    unoccluded = _unoccluded(scene, fruit_only, samples, eyes)
 
     K = np.array([[FOCAL_PX, 0.0, IMAGE_WIDTH / 2], [0.0, FOCAL_PX, IMAGE_HEIGHT / 2], [0, 0, 1.0]])
     views = []
@@ -248,6 +283,7 @@ def make_case(
         inp=CompletionInput(species=species, points_world=fused_points(views), views=views),
         visibility=visibility,
         shape_source=shape_source,
+        unoccluded=unoccluded,
     )
 
 
