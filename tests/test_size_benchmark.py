@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -98,7 +100,7 @@ def _row(species, views, unoccluded, completion, status="converged"):
 
 def test_summary_bins_by_unoccluded_share_and_counts_failures():
     rows = [
-        _row("apple", 1, 0.35, 51.0),
+        dataclasses.replace(_row("apple", 1, 0.35, 51.0), range_min_mm=49.0, range_max_mm=52.0),
         _row("apple", 1, 0.6, 47.0),
         _row("apple", 1, 0.8, float("nan"), status="failed: EMPTY_SHAPE"),
         _row("apple", 5, 0.8, 50.5),
@@ -109,5 +111,7 @@ def test_summary_bins_by_unoccluded_share_and_counts_failures():
     assert one["sphere_mae_mm"] == pytest.approx(6.0) and one["mask_mae_mm"] == pytest.approx(10.0)
     assert [b["cases"] for b in one["bins"]] == [1, 1, 1]
     assert five["completion_mae_mm"] == pytest.approx(0.5)
+    assert one["bias_mm"] == pytest.approx(-1.0)
+    assert (one["with_range"], one["truth_in_range"]) == (1, 1)
     table = markdown(rows)
-    assert "| apple | 1 | 3 (1) | **2.00** | 6.00 | 10.00 |" in table
+    assert "| apple | 1 | 3 (1) | **2.00** | 6.00 | 10.00 | -1.00 | 1 / 1 |" in table

@@ -50,6 +50,16 @@ class SizeCase:
     mask_mm: float
     status: str
     completion_s: float
+    # The completion's diameter range over its restarted fits (FruitSize.diameter_range); NaN
+    # where it made one fit only.
+    range_min_mm: float = float("nan")
+    range_max_mm: float = float("nan")
+
+    def truth_in_range(self) -> bool | None:
+        """Whether the true diameter lies in the reported range (None: no range)."""
+        if not (np.isfinite(self.range_min_mm) and np.isfinite(self.range_max_mm)):
+            return None
+        return self.range_min_mm <= self.true_diameter_mm <= self.range_max_mm
 
     def error_mm(self, estimate: str) -> float:
         return abs(getattr(self, f"{estimate}_mm") - self.true_diameter_mm)
@@ -154,6 +164,7 @@ def size_cases(
             mask_mm=1000.0 * mask_diameter_m(case.inp.views),
             status=status,
             completion_s=elapsed,
+            **_range_mm(size),
         )
         rows.append(row)
         if progress:
@@ -163,6 +174,13 @@ def size_cases(
                 f"{row.sphere_mm:.1f}, mask {row.mask_mm:.1f} ({row.status})"
             )
     return rows
+
+
+def _range_mm(size) -> dict:
+    spread = None if size is None else size.diameter_range
+    if spread is None:
+        return {}
+    return {"range_min_mm": 1000.0 * spread.min_m, "range_max_mm": 1000.0 * spread.max_m}
 
 
 def summary(rows: Sequence[SizeCase]) -> list[dict]:
@@ -177,6 +195,9 @@ def summary(rows: Sequence[SizeCase]) -> list[dict]:
                 "views": views,
                 "cases": len(group),
                 "failed": sum(row.status.startswith("failed") for row in group),
+                "bias_mm": _bias(group),
+                "with_range": sum(row.truth_in_range() is not None for row in group),
+                "truth_in_range": sum(bool(row.truth_in_range()) for row in group),
             }
             for estimate in ESTIMATES:
                 entry[f"{estimate}_mae_mm"] = _mae(group, estimate)
@@ -194,6 +215,12 @@ def summary(rows: Sequence[SizeCase]) -> list[dict]:
     return table
 
 
+def _bias(rows: Sequence[SizeCase]) -> float:
+    errors = [row.completion_mm - row.true_diameter_mm for row in rows]
+    errors = [e for e in errors if np.isfinite(e)]
+    return float(np.mean(errors)) if errors else float("nan")
+
+
 def _mae(rows: Sequence[SizeCase], estimate: str) -> float:
     errors = [row.error_mm(estimate) for row in rows]
     errors = [e for e in errors if np.isfinite(e)]
@@ -208,17 +235,22 @@ def markdown(rows: Sequence[SizeCase]) -> str:
     )
     lines = [
         "| species | views | cases (failed) | completion MAE (mm) | sphere MAE | mask MAE | "
-        f"{bins} |",
-        "|---|---|---|---|---|---|" + "---|" * len(UNOCCLUDED_BINS),
+        f"completion bias | truth in range / ranges | {bins} |",
+        "|---|---|---|---|---|---|---|---|" + "---|" * len(UNOCCLUDED_BINS),
     ]
     for entry in summary(rows):
         cells = [f"{_cell(b['completion_mae_mm'])} ({b['cases']})" for b in entry["bins"]]
         lines.append(
             f"| {entry['species']} | {entry['views']} | {entry['cases']} ({entry['failed']}) | "
             f"**{_cell(entry['completion_mae_mm'])}** | {_cell(entry['sphere_mae_mm'])} | "
-            f"{_cell(entry['mask_mae_mm'])} | " + " | ".join(cells) + " |"
+            f"{_cell(entry['mask_mae_mm'])} | {_signed(entry['bias_mm'])} | "
+            f"{entry['truth_in_range']} / {entry['with_range']} | " + " | ".join(cells) + " |"
         )
     return "\n".join(lines) + "\n"
+
+
+def _signed(value: float) -> str:
+    return "-" if not np.isfinite(value) else f"{value:+.2f}"
 
 
 def _cell(value: float) -> str:
