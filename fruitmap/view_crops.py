@@ -8,6 +8,11 @@ background pixels where a silhouette that grows too large would land, and the 12
 a margin for small or distant fruit. The crop is clipped to the image; the intrinsics follow
 the crop (cx - x0, cy - y0).
 
+The completer crops every view it is given the same way before anything else
+(`cropped_for_completion`), so a full frame costs what its crop costs: a 1920 x 1080 frame of a
+fruit 1.4 m away becomes the same few thousand pixels a 640 x 480 frame of it would. Re-cropping
+a crop made here gives the crop back unchanged.
+
 `views_from_sequence` is the reader behind `fruitmap complete --views SEQ --instance ID`.
 """
 
@@ -69,6 +74,25 @@ def crop_view(
         depth_m=depth_m[y0:y1, x0:x1].copy(),
         mask=mask[y0:y1, x0:x1].copy(),
     )
+
+
+def cropped_for_completion(view: ViewObservation, min_padding_px: int) -> ViewObservation:
+    """`view` cropped to its padded mask box, the margin at least `min_padding_px` (the
+    completer's background-ray margin, so no background ray is lost); a view with an empty
+    mask, or one the crop would not shrink, is returned as it is."""
+    mask = np.asarray(view.mask, dtype=bool)
+    rows = np.flatnonzero(mask.any(axis=1))
+    cols = np.flatnonzero(mask.any(axis=0))
+    if len(rows) == 0:
+        return view
+    box_height, box_width = rows[-1] + 1 - rows[0], cols[-1] + 1 - cols[0]
+    pad = max(padding_px(box_width, box_height), int(min_padding_px))
+    height, width = mask.shape
+    inside = rows[0] - pad > 0 or cols[0] - pad > 0
+    inside = inside or rows[-1] + 1 + pad < height or cols[-1] + 1 + pad < width
+    if not inside:
+        return view  # the crop would be the whole view
+    return crop_view(view.K, view.T_world_camera, view.depth_m, mask, padding=pad)
 
 
 def _instance_image(sequence, index: int) -> np.ndarray:

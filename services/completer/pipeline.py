@@ -11,7 +11,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import cached_property
 from typing import Any
 
@@ -49,6 +49,7 @@ from fruitmap.geometry import sim3
 from fruitmap.geometry.fruit_size import FruitSize, equatorial_diameter, fruit_size
 from fruitmap.priors.prior import definition_of
 from fruitmap.species import species_info
+from fruitmap.view_crops import cropped_for_completion
 
 # A few hundred points are enough to rank the rotation hypotheses.
 HYPOTHESIS_POINTS = 500
@@ -207,6 +208,9 @@ def _complete(
     timer = StepTimer()
     with timer.step("initialise"):
         fruit = _Fruit.of(inp, prior, device)
+        # Crop first, so a full frame costs what its crop costs (fruitmap.view_crops).
+        padding = fruit.params.background_padding_px
+        inp = replace(inp, views=[cropped_for_completion(view, padding) for view in inp.views])
         initial = _initialise(inp, fruit, start, stop_check)
     with timer.step("fit"):
         solver = _joint_solver(inp, fruit, initial, stop_check)
