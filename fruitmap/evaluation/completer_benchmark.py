@@ -22,7 +22,9 @@ from typing import Any
 
 import numpy as np
 
+from fruitmap.completer.decoder_work import DecoderWork
 from fruitmap.errors import FruitmapError, InvalidArgumentError
+from fruitmap.evaluation.decoder_floor import DecoderRates, combined, decoder_rates
 from fruitmap.evaluation.harness import VARIANTS, Score, score, wire_cases, with_params
 from fruitmap.evaluation.provenance import git_commit, machine
 
@@ -101,6 +103,7 @@ class CaseRun:
     error: str | None = None  # "REASON: message" of a FruitmapError, or "empty mesh"
     repeat_times_s: list[float] | None = None
     pose_difference: float | None = None  # gRPC only: max |T_grpc - T_in_process|
+    decoder_work: dict[str, int] | None = None  # in-process only: DecoderWork.to_json()
 
     @property
     def ok(self) -> bool:
@@ -120,6 +123,8 @@ class CaseRun:
             row["repeat_times_s"] = self.repeat_times_s
         if self.pose_difference is not None:
             row["pose_difference"] = self.pose_difference
+        if self.decoder_work is not None:
+            row["decoder_work"] = self.decoder_work
         return row
 
 
@@ -162,12 +167,15 @@ class BenchmarkReport:
     duration_s: float
     runs: list[CaseRun]
     parameters: dict[str, dict[str, dict[str, Any]]]  # species -> variant -> parameters used
+    decoder_rates: dict[str, DecoderRates] = field(default_factory=dict)  # per species
     summary: dict[str, dict[str, VariantSummary]] = field(init=False)
     grpc_overhead: dict[str, GrpcOverhead] = field(init=False)
+    decoder_floor: dict[str, DecoderFloor] = field(init=False)
 
     def __post_init__(self) -> None:
         self.summary = summarise(self.runs)
         self.grpc_overhead = grpc_overhead(self.runs)
+        self.decoder_floor = decoder_floor(self.runs, self.decoder_rates)
 
     def to_json(self, out: str | Path | None = None) -> dict[str, Any]:
         """completer.json; `out`, the folder it is written to, completes the command line."""
@@ -193,12 +201,15 @@ class BenchmarkReport:
                 for species, variants in self.summary.items()
             },
             "grpc_overhead": {species: asdict(o) for species, o in self.grpc_overhead.items()},
+            "decoder_rates": {s: rates.to_json() for s, rates in self.decoder_rates.items()},
+            "decoder_floor": {s: asdict(floor) for s, floor in self.decoder_floor.items()},
             "cases": [run.to_json() for run in self.runs],
         }
 
     def markdown(self) -> str:
         """The summary table; with given meshes, also the table per mesh of the first variant."""
         table = markdown_table(self.summary, self.grpc_overhead)
+        table += floor_lines(self.decoder_floor)
         if self.config.fruit_meshes is not None:
             table += "\nPer given shape (mean over its cases):\n\n" + shape_table(
                 self.runs, self.config.variants[0]
@@ -235,10 +246,14 @@ class CompleterBenchmark:
         torch.set_num_threads(config.threads)
         priors = self._priors()
         runs: list[CaseRun] = []
+        rates: dict[str, DecoderRates] = {}
         with self._remote() as remote:
             started = time.perf_counter()
             for species in config.species:
-                runs += self._species(species, priors[species], shapes, remote)
+                species_runs, rates[species] = self._species(
+                    species, priors[species], shapes, remote
+                )
+                runs += species_runs
         return BenchmarkReport(
             config=config,
             git_commit=commit,
@@ -247,6 +262,7 @@ class CompleterBenchmark:
             duration_s=time.perf_counter() - started,
             runs=runs,
             parameters=self._parameters(),
+            decoder_rates=rates,
         )
 
     def _priors(self) -> dict:
@@ -269,7 +285,11 @@ class CompleterBenchmark:
         wanted = self.config.grpc and "full" in self.config.variants
         return _Remote(self.config) if wanted else _Remote(None)
 
-    def _species(self, species: str, prior, shapes, remote: _Remote) -> list[CaseRun]:
+    def _species(
+        self, species: str, prior, shapes, remote: _Remote
+    ) -> tuple[list[CaseRun], DecoderRates]:
+        """The species' runs, and its decoder's large-batch rates measured before and after
+        them (the floor of the same run)."""
         from fruitmap.completer.pipeline import complete
 
         def local(inp):
@@ -282,6 +302,7 @@ class CompleterBenchmark:
         _attempt(cases[0], "full", local)
         if remote.complete is not None:
             _attempt(cases[0], "full", remote.complete)
+        rates_before = decoder_rates(prior)
         runs: list[CaseRun] = []
         for case in cases:
             done: list[CaseRun] = []
@@ -297,7 +318,7 @@ class CompleterBenchmark:
                 )
             )
             runs += done
-        return runs
+        return runs, combined(rates_before, decoder_rates(prior))
 
     def _parameters(self) -> dict[str, dict[str, dict[str, Any]]]:
         """Every parameter each variant used, per species (the species' defaults filled in)."""
@@ -374,9 +395,12 @@ def _timed(case, variant: str, complete_fn):
         failed = f"{error.reason}: {error}"
         return CaseRun(_case_info(case), variant, time.perf_counter() - start, error=failed), None
     time_s = time.perf_counter() - start
+    work = result.decoder_work.to_json() if result.decoder_work is not None else None
     if len(result.faces) == 0:
-        return CaseRun(_case_info(case), variant, time_s, error="empty mesh"), result
-    return CaseRun(_case_info(case), variant, time_s, score=score(case, result)), result
+        run = CaseRun(_case_info(case), variant, time_s, error="empty mesh", decoder_work=work)
+        return run, result
+    run = CaseRun(_case_info(case), variant, time_s, score=score(case, result), decoder_work=work)
+    return run, result
 
 
 def _full_pair(case, local, remote, repeats: int) -> list[CaseRun]:
@@ -447,6 +471,64 @@ def grpc_overhead(runs: list[CaseRun]) -> dict[str, GrpcOverhead]:
                 max_pose_difference=max(r.pose_difference or 0.0 for r in remote),
             )
     return overhead
+
+
+@dataclass(frozen=True)
+class DecoderFloor:
+    """The full method's time against its decoder work at large-batch rates, per species."""
+
+    cases: int
+    median_time_s: float
+    median_floor_s: float
+    ratio: float  # median time / median floor
+    median_case_ratio: float  # median over the cases of time / floor
+    median_forward_points: float
+    median_jacobian_points: float
+    median_calls: float
+    rates: DecoderRates
+
+
+def decoder_floor(runs: list[CaseRun], rates: dict[str, DecoderRates]) -> dict[str, DecoderFloor]:
+    """Per species with rates: the in-process full method's successful runs against the floor."""
+    floors = {}
+    for species, species_rates in rates.items():
+        group = [
+            r
+            for r in runs
+            if r.info.species == species and r.variant == "full" and r.ok and r.decoder_work
+        ]
+        if not group:
+            continue
+        work = [DecoderWork(**r.decoder_work) for r in group]
+        floor = [species_rates.floor_s(w) for w in work]
+        times = [r.time_s for r in group]
+        floors[species] = DecoderFloor(
+            cases=len(group),
+            median_time_s=_median(times),
+            median_floor_s=_median(floor),
+            ratio=_median(times) / _median(floor),
+            median_case_ratio=_median([t / f for t, f in zip(times, floor, strict=True)]),
+            median_forward_points=_median([w.forward_points for w in work]),
+            median_jacobian_points=_median([w.jacobian_points for w in work]),
+            median_calls=_median([w.forward_calls + w.jacobian_calls for w in work]),
+            rates=species_rates,
+        )
+    return floors
+
+
+def floor_lines(floors: dict[str, DecoderFloor]) -> str:
+    """The decoder-floor lines under the summary table (empty without measurements)."""
+    lines = []
+    for species, f in floors.items():
+        lines.append(
+            f"- {species}: decoder floor {1000 * f.median_floor_s:.0f} ms a fruit (median "
+            f"{f.median_forward_points / 1000:.0f}k points forward-only at "
+            f"{f.rates.forward_us_per_point:.2f} us/pt + {f.median_jacobian_points / 1000:.0f}k "
+            f"with Jacobians at {f.rates.jacobian_us_per_point:.2f} us/pt, large batches, this "
+            f"run; {f.median_calls:.0f} decoder calls); median time / floor = {f.ratio:.2f} "
+            f"(per case, median {f.median_case_ratio:.2f})"
+        )
+    return "\n".join(lines) + ("\n" if lines else "")
 
 
 def markdown_table(

@@ -16,6 +16,8 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from fruitmap.completer.decoder_work import record_forward, record_jacobian
+
 
 class SdfDecoder(Protocol):
     def sdf_and_jacobians(self, points: Any, latent: Any) -> tuple[Any, Any, Any]: ...
@@ -60,6 +62,7 @@ def evaluate_sdf(decoder: Any, points_object: np.ndarray, latent: np.ndarray) ->
         sdf, grad_point, grad_latent = decoder.sdf_and_jacobians(points_t, latent_t)
     else:
         sdf, grad_point, grad_latent = decoder.sdf_and_jacobians(points_object, latent)
+    record_jacobian(n)
     return _samples(n, sdf, grad_point, grad_latent)
 
 
@@ -80,6 +83,7 @@ def evaluate_sdf_values(decoder: Any, points_object: np.ndarray, latent: np.ndar
         dtype, device = _decoder_tensor_kind(decoder)
         points_t = torch.as_tensor(np.asarray(points_object), dtype=dtype, device=device)
         latent_t = torch.as_tensor(np.asarray(latent), dtype=dtype, device=device)
+        record_forward(n)
         return _to_numpy(decoder.sdf(points_t, latent_t)).reshape(n)
     return evaluate_sdf(decoder, points_object, latent).sdf
 
@@ -112,10 +116,12 @@ class BoundSdf:
             return np.zeros(0)
         if self._bound is None:
             return evaluate_sdf_values(self._decoder, points_object, self._latent)
+        record_forward(n)
         return _to_numpy(self._bound.sdf(self._tensor(points_object))).reshape(n)
 
     def samples(self, points_object: np.ndarray) -> SdfSamples:
         n = len(points_object)
         if self._bound is None or n == 0:
             return evaluate_sdf(self._decoder, points_object, self._latent)
+        record_jacobian(n)
         return _samples(n, *self._bound.sdf_and_jacobians(self._tensor(points_object)))

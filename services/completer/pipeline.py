@@ -19,6 +19,7 @@ import numpy as np
 
 from fruitmap.completer import lm, plausibility
 from fruitmap.completer.coverage import observed_fraction
+from fruitmap.completer.decoder_work import counting
 from fruitmap.completer.decoding import evaluate_sdf_values
 from fruitmap.completer.initialisation import (
     InitialGuess,
@@ -86,10 +87,12 @@ def complete(
     # decoder's torch threads are not affected (torch does not use numpy's OpenBLAS).
     from threadpoolctl import threadpool_limits
 
-    with threadpool_limits(limits=1, user_api="blas"):
-        return _complete(
+    with threadpool_limits(limits=1, user_api="blas"), counting() as work:
+        result = _complete(
             inp, prior, stop_check=stop_check, device=device, start=start_T_world_object
         )
+    result.decoder_work = work
+    return result
 
 
 def resolved_params(

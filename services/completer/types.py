@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from fruitmap.completer.decoder_work import DecoderWork
 from fruitmap.completer.parameters import CompletionParams
 from fruitmap.geometry.fruit_size import FruitSize
 
@@ -61,6 +62,8 @@ class CompletionResult:
     # Height, equatorial diameter, volume, mass (fruitmap.geometry.fruit_size); None where
     # unknown (a response of a server that predates it).
     size: FruitSize | None = None
+    # Decoder points and calls of this completion (decoder_work.py); in-process only.
+    decoder_work: DecoderWork | None = None
 
 
 # Called between LM iterations; raises (DeadlineExceededError / CancelledError) to stop.
