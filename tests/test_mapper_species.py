@@ -353,3 +353,29 @@ def test_bad_priors_folders_are_named(tmp_path):
     assert caught.value.reason == "BAD_SPECIES_DEFINITION" and "plum.pt" in caught.value.message
     given = mapper_species([_definition_file(tmp_path)], undefined)
     assert given.definition("plum") == _plum()
+
+
+def test_the_in_process_completer_takes_the_definition_files_too(tmp_path):
+    from fruitmap.mapper.completers import InProcessCompleter
+    from fruitmap.mapper.species_table import definitions_from_files
+    from fruitmap.priors.prior import definition_of
+
+    undefined = tmp_path / "undefined"
+    _prior_file(undefined / "plum.pt", None)
+    definitions = tuple(definitions_from_files([_definition_file(tmp_path)]))
+    completer = InProcessCompleter(priors_dir=str(undefined), definitions=definitions)
+    assert definition_of(completer._prior("plum")) == _plum()  # not UNKNOWN_SPECIES
+    # A file of the same species wins over the prior's own definition in the completer too.
+    folder = tmp_path / "priors"
+    _prior_file(folder / "plum.pt", _plum())
+    taller = tuple(
+        definitions_from_files([_definition_file(tmp_path, height_range_m=[0.03, 0.05])])
+    )
+    served = InProcessCompleter(priors_dir=str(folder), definitions=taller)._prior("plum")
+    assert definition_of(served).height_range_m == (0.03, 0.05)
+    # A definition that is not the prior's (another radius bound) is refused, not used.
+    wider = _plum().with_values(radius_bound_m=0.07)
+    wrong = InProcessCompleter(priors_dir=str(folder), definitions=(wider,))
+    with pytest.raises(InvalidArgumentError) as caught:
+        wrong._prior("plum")
+    assert caught.value.reason == "PRIOR_SPECIES_MISMATCH"

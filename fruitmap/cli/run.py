@@ -111,11 +111,14 @@ def _completer(args, needed: bool = True):
         checked_device(args.device)
         torch.set_num_threads(args.threads)
     security = client_security_from_args(args) if args.completer else None
+    from fruitmap.mapper.species_table import definitions_from_files
+
     completer = make_completer(
         args.completer,
         device=args.device,
         security=security,
         priors_dir=getattr(args, "priors_dir", None) or "",
+        definitions=tuple(definitions_from_files(getattr(args, "species_definitions", None) or ())),
     )
     try:
         yield completer

@@ -19,11 +19,18 @@ class PriorStore:
 
     @classmethod
     def load(
-        cls, extra_files: Iterable[str] = (), device: str = "cpu", priors_dir: str | Path = ""
+        cls,
+        extra_files: Iterable[str] = (),
+        device: str = "cpu",
+        priors_dir: str | Path = "",
+        definitions: Iterable = (),
     ) -> PriorStore:
         """The shipped priors, then every *.pt of `priors_dir`, then `extra_files`; a later
-        prior of a species replaces an earlier one (a user's prior beats the shipped one)."""
-        from fruitmap.priors.prior import load_prior, shipped_priors
+        prior of a species replaces an earlier one (a user's prior beats the shipped one).
+        `definitions` (SpeciesDefinitions, e.g. a mapper's --species-definition files) replace
+        the definition of their species' prior: it must be that prior's (same radius bound and
+        clamp distance, PRIOR_SPECIES_MISMATCH otherwise)."""
+        from fruitmap.priors.prior import check_definition_matches, load_prior, shipped_priors
 
         priors = {}
         for name in shipped_priors():
@@ -43,6 +50,11 @@ class PriorStore:
         for path in extra_files:
             prior = load_prior(path, device=device)
             priors[prior.species] = prior
+        for definition in definitions:
+            prior = priors.get(definition.name)
+            if prior is not None:
+                check_definition_matches(definition, prior, f"species {definition.name}")
+                prior.definition = definition
         _log.info("priors loaded: %s", ", ".join(sorted(priors)) or "none")
         return cls(priors)
 

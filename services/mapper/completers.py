@@ -25,11 +25,18 @@ class InProcessCompleter:
     the shipped ones, every *.pt of `priors_dir`, then `prior_files` (PriorStore.load)."""
 
     def __init__(
-        self, *, device: str = "cpu", prior_files: tuple[str, ...] = (), priors_dir: str = ""
+        self,
+        *,
+        device: str = "cpu",
+        prior_files: tuple[str, ...] = (),
+        priors_dir: str = "",
+        definitions: tuple = (),
     ):
         self._device = device
         self._prior_files = tuple(prior_files)
         self._priors_dir = str(priors_dir or "")
+        # The mapper's --species-definition files: they win over a prior's own definition.
+        self._definitions = tuple(definitions)
         self._store = None
         self._lock = threading.Lock()
 
@@ -39,7 +46,10 @@ class InProcessCompleter:
                 from fruitmap.completer.prior_store import PriorStore
 
                 self._store = PriorStore.load(
-                    list(self._prior_files), device=self._device, priors_dir=self._priors_dir
+                    list(self._prior_files),
+                    device=self._device,
+                    priors_dir=self._priors_dir,
+                    definitions=self._definitions,
                 )
         return self._store.get(species)
 
@@ -93,10 +103,11 @@ def make_completer(
     device: str = "cpu",
     security=None,
     priors_dir: str = "",
+    definitions: tuple = (),
 ) -> Completer:
     """Remote workers when addresses are given (reached with `security`, a ClientSecurity;
     they serve their own priors), else the in-process completer, which also serves the prior
-    files of `priors_dir`."""
+    files of `priors_dir` with `definitions` (species definitions that win over a prior's own)."""
     if addresses:
         return RemoteCompleter(addresses, security=security)
-    return InProcessCompleter(device=device, priors_dir=priors_dir)
+    return InProcessCompleter(device=device, priors_dir=priors_dir, definitions=definitions)

@@ -43,7 +43,13 @@ def _completer(settings: MapperSettings):
             addresses[0] if len(addresses) == 1 else addresses,
             security=completer_security(settings),
         )
-    return InProcessCompleter(device=settings.device, priors_dir=settings.priors_dir)
+    from fruitmap.mapper.species_table import definitions_from_files
+
+    return InProcessCompleter(
+        device=settings.device,
+        priors_dir=settings.priors_dir,
+        definitions=tuple(definitions_from_files(settings.species_definitions)),
+    )
 
 
 def species_of(settings: MapperSettings):
