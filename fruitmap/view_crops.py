@@ -95,6 +95,49 @@ def cropped_for_completion(view: ViewObservation, min_padding_px: int) -> ViewOb
     return crop_view(view.K, view.T_world_camera, view.depth_m, mask, padding=pad)
 
 
+def cropped_around(
+    view: ViewObservation, points_world: np.ndarray, min_padding_px: int
+) -> ViewObservation:
+    """`view` cropped to the padded box that holds its mask and the projection of
+    `points_world` (e.g. a completed mesh's vertices), for checks of those points against the
+    view: a full frame then costs what the region the points reach costs, and evidence about
+    them is kept however far they reach beyond the mask. A view it would not shrink, or one
+    with neither a mask pixel nor a point in front of it, is returned as it is."""
+    from fruitmap.geometry import sim3
+    from fruitmap.geometry.camera import project
+
+    mask = np.asarray(view.mask, dtype=bool)
+    height, width = mask.shape
+    rows = list(np.flatnonzero(mask.any(axis=1)))
+    cols = list(np.flatnonzero(mask.any(axis=0)))
+    if len(points_world):
+        T_camera_world = sim3.inverse(np.asarray(view.T_world_camera, dtype=np.float64))
+        uv, z = project(np.asarray(view.K, dtype=np.float64), T_camera_world, points_world)
+        uv = uv[(z > 0) & np.isfinite(uv).all(axis=1)]
+        if len(uv):
+            cols += [int(np.floor(uv[:, 0].min())), int(np.ceil(uv[:, 0].max()))]
+            rows += [int(np.floor(uv[:, 1].min())), int(np.ceil(uv[:, 1].max()))]
+    if not rows or not cols:
+        return view
+    y0, y1 = max(min(rows), 0), min(max(rows) + 1, height)
+    x0, x1 = max(min(cols), 0), min(max(cols) + 1, width)
+    if y0 >= y1 or x0 >= x1:
+        return view  # everything projects outside the image: nothing to crop around
+    pad = max(padding_px(x1 - x0, y1 - y0), int(min_padding_px))
+    y0, y1, x0, x1 = max(0, y0 - pad), min(height, y1 + pad), max(0, x0 - pad), min(width, x1 + pad)
+    if (y0, y1, x0, x1) == (0, height, 0, width):
+        return view
+    K_crop = np.array(view.K, dtype=np.float64, copy=True)
+    K_crop[0, 2] -= x0
+    K_crop[1, 2] -= y0
+    return ViewObservation(
+        K=K_crop,
+        T_world_camera=np.array(view.T_world_camera, dtype=np.float64, copy=True),
+        depth_m=np.asarray(view.depth_m)[y0:y1, x0:x1],
+        mask=mask[y0:y1, x0:x1],
+    )
+
+
 def _instance_image(sequence, index: int) -> np.ndarray:
     import cv2
 

@@ -135,3 +135,25 @@ def test_the_completion_works_on_the_crops_from_its_first_step(frames, prior, mo
     params = CompletionParams(max_iterations=1, mesh_resolution_m=0.004)
     complete(CompletionInput(SPECIES, points, full, params), prior)
     assert len(seen) == 2 and all(h < 120 and w < 120 for h, w in seen)
+
+
+def test_the_mesh_check_sees_as_far_as_the_mesh_reaches(frames):
+    from fruitmap.completer.view_consistency import contradicted_points
+    from fruitmap.view_crops import cropped_around
+
+    full, _ = frames
+    rng = np.random.default_rng(1)
+    directions = rng.normal(size=(3000, 3))
+    directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+    too_big = CENTRE + 2.5 * RADIUS_M * directions  # a mesh far larger than the fruit
+    for view in full:
+        around = cropped_around(view, too_big, PADDING_PX)
+        assert around.mask.shape[0] < view.mask.shape[0] / 4  # still a crop of the frame
+        mask_crop = cropped_for_completion(view, PADDING_PX)
+        assert around.mask.size > mask_crop.mask.size  # but wider than the mask's box
+        np.testing.assert_array_equal(
+            contradicted_points(too_big, [around]), contradicted_points(too_big, [view])
+        )
+        # Points inside a mapper crop give the crop back as it is.
+        mapper_crop = crop_view(view.K, view.T_world_camera, view.depth_m, view.mask)
+        assert cropped_around(mapper_crop, CENTRE + 0.5 * RADIUS_M * directions, 20) is mapper_crop

@@ -50,7 +50,7 @@ from fruitmap.geometry import sim3
 from fruitmap.geometry.fruit_size import FruitSize, equatorial_diameter, fruit_size
 from fruitmap.priors.prior import definition_of
 from fruitmap.species import species_info
-from fruitmap.view_crops import cropped_for_completion
+from fruitmap.view_crops import cropped_around, cropped_for_completion
 
 # A few hundred points are enough to rank the rotation hypotheses.
 HYPOTHESIS_POINTS = 500
@@ -110,6 +110,7 @@ def rotation_start_poses(inp: CompletionInput, prior, count: int) -> list[np.nda
     """T_world_object of the `count` rotation starts that the completion of `inp` would use
     (hypotheses and restarts), for diagnostics that fit from each of them."""
     fruit = _Fruit.of(inp, prior, device=None)
+    inp = _cropped(inp, fruit.params)
     guess, _ = _initial_guess(inp, prior, fruit.params, fruit.bounds, fruit.rng)
     starts = _rotation_starts(guess, prior, count, fruit.params.hypothesis_tilt_deg)
     return [state.T_world_object for state in starts]
@@ -200,6 +201,12 @@ class _Solver:
         return lm.solve(self.problem, state, self.settings, self.stop_check)
 
 
+def _cropped(inp: CompletionInput, params: CompletionParams) -> CompletionInput:
+    """`inp` with every view cropped to its padded mask box (fruitmap.view_crops)."""
+    padding = params.background_padding_px
+    return replace(inp, views=[cropped_for_completion(view, padding) for view in inp.views])
+
+
 def _complete(
     inp: CompletionInput,
     prior,
@@ -211,9 +218,10 @@ def _complete(
     timer = StepTimer()
     with timer.step("initialise"):
         fruit = _Fruit.of(inp, prior, device)
-        # Crop first, so a full frame costs what its crop costs (fruitmap.view_crops).
-        padding = fruit.params.background_padding_px
-        inp = replace(inp, views=[cropped_for_completion(view, padding) for view in inp.views])
+        # Crop first, so a full frame costs what its crop costs (fruitmap.view_crops); the
+        # final check of the mesh against the views looks as far as the mesh reaches.
+        given_views = inp.views
+        inp = _cropped(inp, fruit.params)
         initial = _initialise(inp, fruit, start, stop_check)
     with timer.step("fit"):
         solver = _joint_solver(inp, fruit, initial, stop_check)
@@ -228,7 +236,10 @@ def _complete(
             solver, fit, mesh, fruit, initial, restarts_allowed
         )
     with timer.step("check"):
-        contradicted = contradicted_fraction(mesh.vertices_world, inp.views)
+        padding = fruit.params.background_padding_px
+        vertices = mesh.vertices_world
+        check_views = [cropped_around(view, vertices, padding) for view in given_views]
+        contradicted = contradicted_fraction(vertices, check_views)
     with timer.step("size"):
         size = _size(fruit, fit, mesh, restarts, stop_check)
     status, message = _status(
