@@ -95,18 +95,34 @@ def test_mixtures_lie_between_their_two_shapes():
         assert small.volume < mesh.volume < large.volume
 
 
-def test_lobing_keeps_z_and_the_angle_and_is_injective_on_a_dense_cloud():
+def test_lobing_keeps_z_and_the_angle_scales_along_rays_and_keeps_orientation():
     rng = np.random.default_rng(0)
-    points = rng.uniform(-0.02, 0.02, (20000, 3))
-    moved = lobed_and_tapered(points, lobes=4, amplitude=0.3, phase_rad=0.5, taper=0.2)
+    points = rng.uniform(-0.02, 0.02, (2000, 3))
+
+    def lobed(p):
+        return lobed_and_tapered(p, lobes=4, amplitude=0.3, phase_rad=0.5, taper=0.2)
+
+    moved = lobed(points)
     np.testing.assert_array_equal(moved[:, 2], points[:, 2])
     angle = np.arctan2(points[:, 1], points[:, 0])
     np.testing.assert_allclose(np.arctan2(moved[:, 1], moved[:, 0]), angle, atol=1e-9)
-    # No two distinct points land on one: distances between moved points stay positive.
-    from scipy.spatial import cKDTree
-
-    distances, _ = cKDTree(moved).query(moved, k=2)
-    assert distances[:, 1].min() > 0.0
+    # Along a ray from the axis (same angle and z) the distance grows strictly: one-to-one.
+    # The map scales z by the cloud's z range, so the ray is mapped together with the cloud.
+    x, y, z = points[0]
+    ray = np.column_stack([np.linspace(0.1, 1.0, 50) * x, np.linspace(0.1, 1.0, 50) * y])
+    ray = np.column_stack([ray, np.full(50, z)])
+    radius = np.linalg.norm(lobed(np.vstack([ray, points]))[:50, :2], axis=1)
+    assert np.all(np.diff(radius) > 0)
+    # A positive Jacobian determinant everywhere (central differences): no fold, no flip.
+    h = 1e-7
+    for point in points[:200]:
+        columns = []
+        for axis in range(3):
+            step = np.zeros(3)
+            step[axis] = h
+            both = lobed(np.vstack([point + step, point - step, points]))
+            columns.append((both[0] - both[1]) / (2 * h))
+        assert np.linalg.det(np.array(columns).T) > 0
 
 
 @pytest.mark.parametrize(

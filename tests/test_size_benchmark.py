@@ -109,9 +109,24 @@ def test_summary_bins_by_unoccluded_share_and_counts_failures():
     assert (one["views"], one["cases"], one["failed"]) == (1, 3, 1)
     assert one["completion_mae_mm"] == pytest.approx(2.0)  # the failure has no estimate
     assert one["sphere_mae_mm"] == pytest.approx(6.0) and one["mask_mae_mm"] == pytest.approx(10.0)
+    # Every estimate over the same cases: a failed completion's naive estimates do not count.
+    failed_with_naive = dataclasses.replace(rows[2], sphere_mm=99.0, mask_mm=1.0)
+    (again, _) = summary([rows[0], rows[1], failed_with_naive, rows[3]])
+    assert again["sphere_mae_mm"] == pytest.approx(6.0) and again["failed"] == 1
     assert [b["cases"] for b in one["bins"]] == [1, 1, 1]
     assert five["completion_mae_mm"] == pytest.approx(0.5)
     assert one["bias_mm"] == pytest.approx(-1.0)
     assert (one["with_range"], one["truth_in_range"]) == (1, 1)
     table = markdown(rows)
     assert "| apple | 1 | 3 (1) | **2.00** | 6.00 | 10.00 | -1.00 | 1 / 1 |" in table
+
+
+@pytest.mark.parametrize(
+    "extra",
+    [["--views", "0"], ["--count", "0"], ["--species", "strawberry", "--prior", "sweet_pepper"]],
+)
+def test_bench_size_refuses_bad_options(extra, tmp_path, capsys):
+    from fruitmap.cli.main import main
+
+    assert main(["bench", "size", "--out", str(tmp_path), *extra]) != 0
+    assert "BAD_ARG" in capsys.readouterr().err

@@ -46,12 +46,17 @@ def run(args) -> int:
     from fruitmap.species import SPECIES
 
     torch.set_num_threads(args.threads)
-    if args.count < 1:
-        raise InvalidArgumentError("--count must be >= 1", reason="BAD_ARG")
+    if args.count < 1 or any(views < 1 for views in args.views or ()):
+        raise InvalidArgumentError("--count and --views must be >= 1", reason="BAD_ARG")
     given = {
         prior.species: prior for prior in (load_prior(p, device=args.device) for p in args.prior)
     }
     species = args.species or (list(given) if given else list(SPECIES))
+    unused = sorted(set(given) - set(species))
+    if unused:
+        raise InvalidArgumentError(
+            f"--prior of {', '.join(unused)}, which --species does not name", reason="BAD_ARG"
+        )
     shapes = _shapes(args) if args.meshes else None
     rows = []
     for name in species:

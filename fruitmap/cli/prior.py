@@ -137,8 +137,14 @@ def _mesh_files(args) -> list[Path]:
 
 
 def _load_meshes(args) -> tuple[list, str]:
-    """The usable meshes of --meshes DIR; the others are skipped with their reason (stderr),
-    and NO_USABLE_MESH lists them all when none is left."""
+    """The usable meshes of --meshes DIR and a description of them for the prior's metadata."""
+    meshes, used = _usable_meshes(args)
+    return meshes, f"meshes from {Path(args.meshes).name}/: " + ", ".join(used)
+
+
+def _usable_meshes(args) -> tuple[list, list[str]]:
+    """(meshes, file names) of the usable meshes of --meshes DIR; the others are skipped with
+    their reason (stderr), and NO_USABLE_MESH lists them all when none is left."""
     import sys
 
     from fruitmap.errors import FruitmapError
@@ -167,7 +173,7 @@ def _load_meshes(args) -> tuple[list, str]:
         )
     for line in skipped:
         print(f"skipped {line}", file=sys.stderr)
-    return meshes, f"meshes from {folder.name}/: " + ", ".join(used)
+    return meshes, used
 
 
 def _filtered_out(path: Path, args, suffixes) -> str | None:
@@ -292,6 +298,17 @@ def _describe(name: str, path: Path) -> dict:
     }
 
 
+def _shape_count(training: dict) -> str:
+    """'120 shapes', or '65 shapes (5 given, 12 augmented each)' for an augmented prior."""
+    text = f"{training.get('shapes')} shapes"
+    augmentation = training.get("augmentation")
+    if augmentation and augmentation.get("per_shape"):
+        text += (
+            f" ({training.get('given_shapes')} given, {augmentation['per_shape']} augmented each)"
+        )
+    return text
+
+
 def run_list(args) -> int:
     from fruitmap.priors.prior import shipped_priors
 
@@ -310,7 +327,7 @@ def run_list(args) -> int:
             f"clamp {row['clamp_distance_m']} m, radius bound {row['radius_bound_m']} m"
         )
         print(
-            f"  trained on {t.get('shapes')} shapes ({t.get('source')}), "
+            f"  trained on {_shape_count(t)} ({t.get('source')}), "
             f"{t.get('samples_per_shape')} samples/shape, {t.get('epochs')} epochs, "
             f"seed {t.get('seed')}, final L1 {t.get('final_l1_mm', float('nan')):.3f} mm, "
             f"{t.get('duration_s', float('nan')):.0f} s"
@@ -384,12 +401,10 @@ def run_loo(args) -> int:
 
     from fruitmap.priors.leave_one_out import LeaveOneOutConfig, leave_one_out, summary_markdown
     from fruitmap.priors.train import TrainingConfig
-    from fruitmap.shapes.scan_import import import_scan
     from fruitmap.species_definition import read_definition
 
     torch.set_num_threads(args.threads)
-    paths = _mesh_files(args)
-    meshes = [import_scan(p, units=args.units, up_axis=args.up_axis) for p in paths]
+    meshes, names = _usable_meshes(args)  # unusable scans are skipped and named, as in train
     config = LeaveOneOutConfig(
         steps=args.steps,
         augment=tuple(args.augment or (0, 12)),
@@ -401,9 +416,7 @@ def run_loo(args) -> int:
     definition = read_definition(args.definition) if args.definition else None
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    result = leave_one_out(
-        args.species, meshes, [p.name for p in paths], config, definition=definition, out_dir=out
-    )
+    result = leave_one_out(args.species, meshes, names, config, definition=definition, out_dir=out)
     result["command"] = "fruitmap prior loo " + " ".join(
         f"{k}={v}" for k, v in sorted(vars(args).items()) if k != "func"
     )

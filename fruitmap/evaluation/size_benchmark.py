@@ -16,7 +16,12 @@ reading across +z) are compared with the true mesh's, measured about its true ax
   such point moves an unweighted sphere by centimetres), then refitted without the points
   whose distance from the sphere is beyond 3 robust standard deviations;
 - **mask**: per view, the mask's horizontal extent in pixels x the median depth of its pixels /
-  f_x, the median over the views; the usual image-based estimate.
+  f_x, the median over the views; the usual image-based estimate. Its depth is the near
+  surface's, in front of the silhouette's, so it reads small even on an unoccluded round fruit
+  (a 70 mm sphere 0.55 m away: 66 mm), before the leaves cut the mask.
+
+Every estimate's error is averaged over the same cases: those the completion did not fail
+(failures are counted apart), so the columns compare like with like.
 """
 
 from __future__ import annotations
@@ -222,6 +227,7 @@ def _bias(rows: Sequence[SizeCase]) -> float:
 
 
 def _mae(rows: Sequence[SizeCase], estimate: str) -> float:
+    rows = [row for row in rows if not row.status.startswith("failed")]
     errors = [row.error_mm(estimate) for row in rows]
     errors = [e for e in errors if np.isfinite(e)]
     return float(np.mean(errors)) if errors else float("nan")

@@ -17,9 +17,10 @@ metres, watertight) changed in ways real fruit of a species vary:
 
 The vertex maps are injective with a positive Jacobian (each keeps z and the angle around the
 axis, and moves points along their own ray from the axis or by a shift that depends on z only),
-so a watertight mesh stays watertight and embedded; every result is checked anyway, re-centred
-at its bounding box (the object frame's origin) and drawn from a seeded generator, so the same
-arguments give the same shapes.
+so a watertight mesh stays watertight and embedded. Every result is checked to be closed,
+consistently wound and of positive volume (not for self-intersection: that rests on the maps'
+injectivity), re-centred at its bounding box (the object frame's origin) and drawn from a
+seeded generator, so the same arguments give the same shapes.
 """
 
 from __future__ import annotations

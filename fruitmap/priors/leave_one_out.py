@@ -174,13 +174,22 @@ def summary_markdown(result: dict) -> str:
         for variant in fold["variants"]:
             s, o = variant["known_pose"]["samples"], variant["known_pose"]["surface"]
             means.setdefault(variant["augment"], []).append((s, o))
+            failed = "; ".join(
+                f"{name} fit failed: {fit['failed']}"
+                for name, fit in (("samples", s), ("surface", o))
+                if "failed" in fit
+            )
             lines.append(
                 f"| {fold['held_out']} | {variant['augment']} ({variant['shapes']}) | "
                 f"{s['chamfer_mm']:.3f} | {100 * s['fscore']:.2f} % | "
                 f"{s['diameter_error_mm']:.2f} | {o['chamfer_mm']:.3f} / "
-                f"{o['diameter_error_mm']:.2f} |"
+                f"{o['diameter_error_mm']:.2f} |" + (f" {failed}" if failed else "")
             )
     for augment, pairs in means.items():
+        failures = sum("failed" in pair[0] for pair in pairs)
+        if failures == len(pairs):
+            lines.append(f"| **mean** | **{augment}** | every fit failed | | | |")
+            continue
         mean = {
             key: float(np.nanmean([pair[0][key] for pair in pairs]))
             for key in ("chamfer_mm", "fscore", "diameter_error_mm")
@@ -193,6 +202,7 @@ def summary_markdown(result: dict) -> str:
             f"| **mean** | **{augment}** | **{mean['chamfer_mm']:.3f}** | "
             f"**{100 * mean['fscore']:.2f} %** | **{mean['diameter_error_mm']:.2f}** | "
             f"{surface['chamfer_mm']:.3f} / {surface['diameter_error_mm']:.2f} |"
+            + (f" over the {len(pairs) - failures} folds that fitted" if failures else "")
         )
     partial = _partial_rows(result)
     if partial:

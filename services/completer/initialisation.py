@@ -18,6 +18,7 @@ import scipy.sparse
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
+from fruitmap.completer.decoder_work import record_forward
 from fruitmap.errors import FittingError
 from fruitmap.geometry import sim3, so3
 from fruitmap.geometry.voxel_average import voxel_downsample
@@ -96,6 +97,7 @@ def _mean_extent(prior) -> ShapeExtent:
     from fruitmap.priors.meshing import sdf_grid
 
     axis, values = sdf_grid(prior, prior.latent_mean, prior.radius_bound_m / 24.0)
+    record_forward(values.size)  # decoded outside fruitmap.completer.decoding, counted here
     inside = np.argwhere(values < 0.0)
     if len(inside) == 0:
         raise FittingError("the prior's mean shape is empty", reason="EMPTY_SHAPE")
