@@ -35,18 +35,8 @@ class PriorStore:
         priors = {}
         for name in shipped_priors():
             priors[name] = load_prior(name, device=device)
-        from_folder: dict[str, Path] = {}
-        for path in prior_files_in(priors_dir) if priors_dir else ():
-            prior = load_prior(path, device=device)
-            if prior.species in from_folder:  # which of the two to serve would be a guess
-                raise InvalidArgumentError(
-                    f"priors folder {path.parent}: {from_folder[prior.species].name} and "
-                    f"{path.name} are both {prior.species} priors; keep one",
-                    reason="DUPLICATE_PRIOR",
-                    metadata={"species": prior.species},
-                )
-            from_folder[prior.species] = path
-            priors[prior.species] = prior
+        for species, (prior, _) in (priors_in(priors_dir, device) if priors_dir else {}).items():
+            priors[species] = prior
         for path in extra_files:
             prior = load_prior(path, device=device)
             priors[prior.species] = prior
@@ -71,6 +61,25 @@ class PriorStore:
 
     def all(self) -> list:
         return [self._priors[name] for name in sorted(self._priors)]
+
+
+def priors_in(folder: str | Path, device: str = "cpu") -> dict:
+    """{species: (prior, file)} of the prior files of `folder`; two of one species are
+    DUPLICATE_PRIOR (which of the two to serve would be a guess)."""
+    from fruitmap.priors.prior import load_prior
+
+    found: dict = {}
+    for path in prior_files_in(folder):
+        prior = load_prior(path, device=device)
+        if prior.species in found:
+            raise InvalidArgumentError(
+                f"priors folder {path.parent}: {found[prior.species][1].name} and "
+                f"{path.name} are both {prior.species} priors; keep one",
+                reason="DUPLICATE_PRIOR",
+                metadata={"species": prior.species},
+            )
+        found[prior.species] = (prior, path)
+    return found
 
 
 def prior_files_in(folder: str | Path) -> list[Path]:

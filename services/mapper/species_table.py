@@ -124,22 +124,12 @@ def definitions_from_priors_dir(
     """(the definitions the *.pt prior files of `folder` carry, {species: file} of the priors
     that carry none and whose species is not shipped either). Only the definitions are used:
     the files are read on the CPU; a bad one is the prior file's error naming it."""
-    from fruitmap.completer.prior_store import prior_files_in
-    from fruitmap.priors.prior import ShapePrior
+    from fruitmap.completer.prior_store import priors_in
 
     definitions: dict[str, SpeciesDefinition] = {}
     undefined: dict[str, Path] = {}
-    seen: dict[str, Path] = {}
-    for path in prior_files_in(folder):
-        prior = ShapePrior.load(path, device="cpu")
-        if prior.species in seen:  # the completer's rule for the same folder
-            raise InvalidArgumentError(
-                f"priors folder {path.parent}: {seen[prior.species].name} and {path.name} are "
-                f"both {prior.species} priors; keep one",
-                reason="DUPLICATE_PRIOR",
-                metadata={"species": prior.species},
-            )
-        seen[prior.species] = path
+    # The completer's rule for the same folder (DUPLICATE_PRIOR), from the same function.
+    for prior, path in priors_in(folder).values():
         if prior.definition is None:
             undefined[prior.species] = path
         else:
