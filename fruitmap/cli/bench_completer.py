@@ -10,6 +10,10 @@ load. Metrics are those of fruitmap.evaluation.metrics against the true mesh and
 OUT/completer.json (every case, the options and the parameters each variant used) and
 OUT/completer.md (the summary table).
 
+With --set hard the cases are the hard set (partial_fruit_cases: large leaves, a short stretch
+of travel, 5-60 % seen), the convex hull of each case's points is scored beside the variants,
+and the summary gains a table binned by the share of the surface seen.
+
 With --fruit-meshes DIR the true shapes are the meshes of DIR instead of procedural ones (object
 frame, as `fruitmap scans import` writes real scans; the same folder `fruitmap synth
 --fruit-meshes` takes), case i having mesh i mod N; --mesh-scale brings them to the species'
@@ -40,6 +44,15 @@ def register(subparsers) -> None:
         default=0,
         help="number of the first case (default 0: the benchmark set; e.g. 1000: a held-out set "
         "of fresh shapes with the same visibility spread)",
+    )
+    parser.add_argument(
+        "--set",
+        dest="case_set",
+        choices=("standard", "hard"),
+        default="standard",
+        help="hard: 2-6 large leaves in front, five views from a 20 cm stretch of travel, "
+        "5-60 %% of the surface seen, its own fruits; adds the convex hull of the points as a "
+        "baseline and a table binned by the share seen (default standard)",
     )
     parser.add_argument("--threads", type=int, default=2, help="torch threads (default 2)")
     parser.add_argument("--device", default="cpu", help="torch device: cpu or cuda")
@@ -91,6 +104,7 @@ def config_from_args(args: argparse.Namespace):
         prior_files=tuple(args.prior),
         fruit_meshes=args.fruit_meshes,
         mesh_scale=args.mesh_scale,
+        case_set=args.case_set,
     )
 
 

@@ -21,11 +21,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import trimesh
 
 from fruitmap.completer.decoder_work import DecoderWork
 from fruitmap.errors import FruitmapError, InvalidArgumentError
 from fruitmap.evaluation.decoder_floor import DecoderRates, combined, decoder_rates
 from fruitmap.evaluation.harness import VARIANTS, Score, score, wire_cases, with_params
+from fruitmap.evaluation.partial_fruit_cases import CASE_SETS
 from fruitmap.evaluation.provenance import git_commit, machine
 
 GRPC_VARIANT = "full_grpc"
@@ -48,6 +50,7 @@ class BenchmarkConfig:
     prior_files: tuple[str, ...] = ()
     fruit_meshes: str | None = None
     mesh_scale: float = 1.0
+    case_set: str = "standard"  # or "hard" (partial_fruit_cases.CASE_SETS)
 
     def check(self) -> None:
         """InvalidArgumentError (BAD_ARG) for options that cannot make a benchmark."""
@@ -61,6 +64,10 @@ class BenchmarkConfig:
         if not (np.isfinite(self.mesh_scale) and 0.05 <= self.mesh_scale <= 20.0):
             raise InvalidArgumentError(
                 f"--mesh-scale {self.mesh_scale} is not in [0.05, 20]", reason="BAD_ARG"
+            )
+        if self.case_set not in CASE_SETS:
+            raise InvalidArgumentError(
+                f"--set {self.case_set}: one of {', '.join(CASE_SETS)}", reason="BAD_ARG"
             )
         if self.mesh_scale != 1.0 and self.fruit_meshes is None:
             raise InvalidArgumentError("--mesh-scale needs --fruit-meshes", reason="BAD_ARG")
@@ -76,6 +83,8 @@ class BenchmarkConfig:
             parts.append("--no-grpc")
         if self.fruit_meshes is not None:
             parts += [f"--fruit-meshes {self.fruit_meshes}", f"--mesh-scale {self.mesh_scale:g}"]
+        if self.case_set != "standard":
+            parts.append(f"--set {self.case_set}")
         return " ".join(parts)
 
 
@@ -207,9 +216,13 @@ class BenchmarkReport:
         }
 
     def markdown(self) -> str:
-        """The summary table; with given meshes, also the table per mesh of the first variant."""
+        """The summary table; with given meshes, also the table per mesh of the first variant;
+        for the hard set, the table binned by the share of the surface seen."""
         table = markdown_table(self.summary, self.grpc_overhead)
         table += floor_lines(self.decoder_floor)
+        if self.config.case_set == "hard":
+            table += "\nBy the share of the surface seen (mean over the bin's cases):\n\n"
+            table += visibility_table(self.runs)
         if self.config.fruit_meshes is not None:
             table += "\nPer given shape (mean over its cases):\n\n" + shape_table(
                 self.runs, self.config.variants[0]
@@ -296,7 +309,9 @@ class CompleterBenchmark:
             return complete(inp, prior, device=self.config.device)
 
         generated = time.perf_counter()
-        cases = wire_cases(species, self.config.count, self.config.first_case, shapes)
+        cases = wire_cases(
+            species, self.config.count, self.config.first_case, shapes, self.config.case_set
+        )
         self._progress(f"{species}: {len(cases)} cases in {time.perf_counter() - generated:.1f} s")
         # One untimed completion each way first: lazy imports, caches, thread pools.
         _attempt(cases[0], "full", local)
@@ -311,6 +326,8 @@ class CompleterBenchmark:
                     done += _full_pair(case, local, remote.complete, self.config.repeats)
                 else:
                     done.append(_attempt(case, variant, local))
+            if self.config.case_set == "hard":
+                done.append(hull_run(case))
             self._progress(
                 f"  {case.name} ({case.shape_source}) visibility {case.visibility:.2f}: "
                 + ", ".join(
@@ -471,6 +488,71 @@ def grpc_overhead(runs: list[CaseRun]) -> dict[str, GrpcOverhead]:
                 max_pose_difference=max(r.pose_difference or 0.0 for r in remote),
             )
     return overhead
+
+
+HULL_VARIANT = "convex_hull"
+VISIBILITY_BINS = ((0.0, 0.2), (0.2, 0.4), (0.4, 1.0))
+
+
+def hull_run(case) -> CaseRun:
+    """The convex hull of the case's points scored as a completion (shape only: no pose).
+    The points get the completer's own clean-up first (the largest DBSCAN cluster, eps 1 cm):
+    the leaf and background points of dilated masks would otherwise blow the hull up."""
+    from fruitmap.completer.initialisation import largest_cluster
+    from fruitmap.evaluation.metrics import shape_metrics
+
+    points = np.asarray(case.inp.points_world, dtype=np.float64)
+    hull = trimesh.PointCloud(points[largest_cluster(points)]).convex_hull
+    shape = shape_metrics((np.asarray(hull.vertices), np.asarray(hull.faces)), case.mesh_world)
+    nan = float("nan")
+    score_ = Score(
+        chamfer_mm=shape["chamfer_mm"],
+        fscore=shape["fscore"],
+        precision=shape["precision"],
+        recall=shape["recall"],
+        rotation_error_deg=nan,
+        translation_error_mm=nan,
+        scale=nan,
+        iterations=0,
+        status="hull",
+        observed_fraction=nan,
+        contradicted_fraction=nan,
+        points_contradicted_fraction=nan,
+    )
+    return CaseRun(_case_info(case), HULL_VARIANT, 0.0, score=score_)
+
+
+def visibility_table(runs: list[CaseRun], bins=VISIBILITY_BINS) -> str:
+    """Per species and variant, mean chamfer / F-score / E_tran in each bin of the share seen."""
+    header = " | ".join(f"{100 * lo:.0f}-{100 * min(hi, 1.0):.0f} % seen" for lo, hi in bins)
+    lines = [
+        f"| species | variant | {header} |",
+        "|---|---|" + "---|" * len(bins),
+    ]
+    for species in dict.fromkeys(run.info.species for run in runs):
+        for variant in dict.fromkeys(run.variant for run in runs if run.info.species == species):
+            cells = []
+            for low, high in bins:
+                group = [
+                    r
+                    for r in runs
+                    if r.info.species == species
+                    and r.variant == variant
+                    and r.ok
+                    and low <= r.info.visibility < high
+                ]
+                if not group:
+                    cells.append("-")
+                    continue
+                chamfer = _mean([r.value("chamfer_mm") for r in group])
+                fscore = 100 * _mean([r.value("fscore") for r in group])
+                tran = _mean([r.value("translation_error_mm") for r in group])
+                tran_text = "" if not np.isfinite(tran) else f" / {tran:.1f}"
+                cells.append(f"{chamfer:.2f} / {fscore:.1f}{tran_text} ({len(group)})")
+            lines.append(f"| {species} | {variant} | " + " | ".join(cells) + " |")
+    lines.append("")
+    lines.append("Cells: chamfer mm / F-score@5mm % / E_tran mm (cases); the hull has no pose.")
+    return "\n".join(lines) + "\n"
 
 
 @dataclass(frozen=True)

@@ -47,6 +47,13 @@ CAMERA_DISTANCE_M = {"sweet_pepper": (0.40, 0.70), "strawberry": (0.25, 0.45)}
 # Any other species (e.g. apples, whose size is near the pepper's).
 DEFAULT_CAMERA_DISTANCE_M = CAMERA_DISTANCE_M["sweet_pepper"]
 VISIBILITY_RANGE = (0.30, 0.90)
+# The hard set (`case_set="hard"`): 3-6 large leaves in front, five views from a 20 cm stretch
+# of travel along the row (a robot passing, not circling), 5-60 % of the surface seen, and its
+# own fruits (another seed offset).
+CASE_SETS = ("standard", "hard")
+HARD_SEED_OFFSET = 70_000
+HARD_VISIBILITY_RANGE = (0.05, 0.60)
+HARD_TRAVEL_M = 0.20
 _FRUIT = 0  # geometry id of the fruit in the ray-casting scene
 # Largest extent of a given shape: a fruit these cameras (0.25-0.7 m away, 640 x 480,
 # f = 610 px) see as more than a few pixels and less than the whole image.
@@ -106,6 +113,35 @@ def _leaves(rng, centre, towards_camera, radius_m, count):
         a = rng.uniform(0.6, 1.4) * radius_m
         meshes.append(_ellipse(position, normal, a, a * rng.uniform(0.4, 0.7)))
     return meshes
+
+
+def _large_leaves(rng, centre, towards_camera, radius_m, count):
+    """The hard set's leaves: 1-2 fruit radii across, 1-2.5 radii in front, near the fruit."""
+    meshes = []
+    side = np.cross(towards_camera, [0.0, 0.0, 1.0])
+    side /= np.linalg.norm(side)
+    for _ in range(count):
+        position = (
+            centre
+            + rng.uniform(1.0, 2.5) * radius_m * towards_camera
+            + rng.uniform(-1.2, 1.2) * radius_m * side
+            + rng.uniform(-1.2, 1.2) * radius_m * np.array([0.0, 0.0, 1.0])
+        )
+        normal = towards_camera + rng.normal(0.0, 0.4, 3)
+        a = rng.uniform(1.0, 2.0) * radius_m
+        meshes.append(_ellipse(position, normal, a, a * rng.uniform(0.5, 0.8)))
+    return meshes
+
+
+def _camera_travel(rng, species: str, centre: np.ndarray, views: int = VIEWS):
+    """The hard set's cameras: `views` eyes on a straight 20 cm stretch of the aisle (y < 0),
+    passing the fruit at a random offset along the row."""
+    distance_m = rng.uniform(*CAMERA_DISTANCE_M.get(species, DEFAULT_CAMERA_DISTANCE_M))
+    along = rng.uniform(-0.15, 0.15) + np.linspace(-HARD_TRAVEL_M / 2, HARD_TRAVEL_M / 2, views)
+    height = rng.uniform(-0.1, 0.15) * distance_m
+    eyes = [centre + np.array([x, -distance_m, height]) for x in along]
+    towards_camera = np.mean(eyes, axis=0) - centre
+    return eyes, towards_camera / np.linalg.norm(towards_camera)
 
 
 def _scene(fruit: trimesh.Trimesh, leaves, background):
@@ -206,6 +242,24 @@ def _camera_arc(rng, species: str, centre: np.ndarray, views: int = VIEWS):
     return eyes, towards_camera / np.linalg.norm(towards_camera)
 
 
+def _observed_views(scene, eyes, centre, radius_m, K, rng) -> list:
+    """The cropped, noisy views of the fruit from `eyes` (views where its mask has fewer than
+    50 pixels are left out, as a mapper would not list them)."""
+    from fruitmap.view_crops import crop_view
+
+    observed = []
+    for eye in eyes:
+        aim = centre + rng.normal(0.0, 0.3 * radius_m, 3)
+        T_world_camera = look_at(eye, aim)
+        depth, label, cos_incidence = _render(scene, T_world_camera, K)
+        mask = _segmenter_mask(rng, label == 1)
+        if mask.sum() < 50:
+            continue  # hidden behind a leaf in this view: a mapper would not list it
+        noisy = apply_depth_noise(depth, rng, cos_incidence, SENSOR)
+        observed.append(crop_view(K, T_world_camera, noisy, mask))
+    return observed
+
+
 def make_case(
     species: str,
     index: int,
@@ -216,17 +270,21 @@ def make_case(
     *,
     views: int = VIEWS,
     target: str = "visibility",
+    case_set: str = "standard",
 ) -> PartialFruitCase:
     """Case `index` of a set of `count` starting at case number `first`: its visibility target
     is spread over 30-90 % within the set, its seed is the case number's. `shape` (object frame,
     metres) replaces the procedural true shape; pose, leaves and views are drawn the same way.
     `views` cameras on the arc; `target` is the measure spread over 30-90 %: "visibility" or
-    "unoccluded" (see the module docstring)."""
+    "unoccluded" (see the module docstring). `case_set` "hard": large leaves, a short stretch
+    of travel, 5-60 % seen (HARD_* above)."""
     from fruitmap.evaluation.metrics import sample_surface
     from fruitmap.shapes.procedural import generate_fruit
-    from fruitmap.view_crops import crop_view
 
-    seed = SCENE_SEEDS.start + SEED_OFFSET + first + index
+    if case_set not in CASE_SETS:
+        raise ValueError(f"case_set must be one of {CASE_SETS}, got {case_set!r}")
+    hard = case_set == "hard"
+    seed = SCENE_SEEDS.start + (HARD_SEED_OFFSET if hard else SEED_OFFSET) + first + index
     rng = np.random.default_rng(seed)
     fruit_object = generate_fruit(species, seed) if shape is None else shape.copy()
     radius_m = float(np.linalg.norm(fruit_object.vertices, axis=1).max())
@@ -240,47 +298,46 @@ def make_case(
     samples = sample_surface(fruit, 4000, rng)
     if target not in ("visibility", "unoccluded"):
         raise ValueError(f"target must be 'visibility' or 'unoccluded', got {target!r}")
-    goal = VISIBILITY_RANGE[0] + (VISIBILITY_RANGE[1] - VISIBILITY_RANGE[0]) * (
-        (index + 0.5) / count
-    )
+    low, high = HARD_VISIBILITY_RANGE if hard else VISIBILITY_RANGE
+    goal = low + (high - low) * ((index + 0.5) / count)
     fruit_only = _scene(fruit, [], None)
-    best = None
+    attempts = []
     for _attempt in range(60):
-        eyes, towards_camera = _camera_arc(rng, species, centre, views)
-        background = _ellipse(centre - 0.5 * towards_camera, towards_camera, 2.0, 2.0, 8)
-        leaves = _leaves(rng, centre, towards_camera, radius_m, int(rng.integers(0, 7)))
+        if hard:
+            eyes, towards_camera = _camera_travel(rng, species, centre, views)
+            background = _ellipse(centre - 0.5 * towards_camera, towards_camera, 2.0, 2.0, 8)
+            leaves = _large_leaves(rng, centre, towards_camera, radius_m, int(rng.integers(2, 7)))
+        else:
+            eyes, towards_camera = _camera_arc(rng, species, centre, views)
+            background = _ellipse(centre - 0.5 * towards_camera, towards_camera, 2.0, 2.0, 8)
+            leaves = _leaves(rng, centre, towards_camera, radius_m, int(rng.integers(0, 7)))
         scene = _scene(fruit, leaves, background)
         if target == "visibility":
             measure = _visibility(scene, samples, eyes)
         else:
             measure = _unoccluded(scene, fruit_only, samples, eyes)
-        if best is None or abs(measure - goal) < abs(best[3] - goal):
-            best = (eyes, background, leaves, measure)
+        attempts.append((eyes, background, leaves, measure))
         if abs(measure - goal) < 0.04:
             break
-    eyes, background, leaves, _ = best
-    scene = _scene(fruit, leaves, background)
+    # The attempt nearest the goal (the first of equals) whose views show the fruit at all.
+    attempts.sort(key=lambda attempt: abs(attempt[3] - goal))
+    K = np.array([[FOCAL_PX, 0.0, IMAGE_WIDTH / 2], [0.0, FOCAL_PX, IMAGE_HEIGHT / 2], [0, 0, 1.0]])
+    for eyes, background, leaves, _ in attempts:
+        scene = _scene(fruit, leaves, background)
+        observed = _observed_views(scene, eyes, centre, radius_m, K, rng)
+        if observed:
+            break
+    else:
+        raise RuntimeError(f"case {index} of {species}: no arrangement shows the fruit")
     visibility = _visibility(scene, samples, eyes)
     unoccluded = _unoccluded(scene, fruit_only, samples, eyes)
-
-    K = np.array([[FOCAL_PX, 0.0, IMAGE_WIDTH / 2], [0.0, FOCAL_PX, IMAGE_HEIGHT / 2], [0, 0, 1.0]])
-    views = []
-    for eye in eyes:
-        aim = centre + rng.normal(0.0, 0.3 * radius_m, 3)
-        T_world_camera = look_at(eye, aim)
-        depth, label, cos_incidence = _render(scene, T_world_camera, K)
-        mask = _segmenter_mask(rng, label == 1)
-        if mask.sum() < 50:
-            continue  # hidden behind a leaf in this view: a mapper would not list it
-        noisy = apply_depth_noise(depth, rng, cos_incidence, SENSOR)
-        views.append(crop_view(K, T_world_camera, noisy, mask))
     return PartialFruitCase(
-        name=f"{species}-{first + index:02d}",
+        name=f"{species}-{'hard-' if hard else ''}{first + index:02d}",
         species=species,
         seed=seed,
         T_world_object=T_world_object,
         mesh_world=fruit,
-        inp=CompletionInput(species=species, points_world=fused_points(views), views=views),
+        inp=CompletionInput(species=species, points_world=fused_points(observed), views=observed),
         visibility=visibility,
         shape_source=shape_source,
         unoccluded=unoccluded,
@@ -316,6 +373,7 @@ def partial_fruit_cases(
     count: int = 20,
     first: int = 0,
     shapes: list[tuple[trimesh.Trimesh, str]] | None = None,
+    case_set: str = "standard",
 ) -> list[PartialFruitCase]:
     """The benchmark's fixed cases of `species` (the same for the same `count` and `first`).
 
@@ -325,8 +383,10 @@ def partial_fruit_cases(
     the procedural shapes: case i has shape i mod len(shapes), so with count a multiple of
     len(shapes) every shape is seen at visibilities spread over the whole range."""
     if not shapes:
-        return [make_case(species, index, count, first) for index in range(count)]
+        return [
+            make_case(species, index, count, first, case_set=case_set) for index in range(count)
+        ]
     return [
-        make_case(species, index, count, first, *shapes[index % len(shapes)])
+        make_case(species, index, count, first, *shapes[index % len(shapes)], case_set=case_set)
         for index in range(count)
     ]
