@@ -98,38 +98,37 @@ def _ellipse(centre, normal, a: float, b: float, segments: int = 24):
     return vertices, faces
 
 
-def _leaves(rng, centre, towards_camera, radius_m, count):
+@dataclass(frozen=True)
+class LeafLayout:
+    """Where a set's leaves go and how big they are, in fruit radii: `distance` in front of the
+    fruit, within +-`spread` sideways and up, `size` across (semi-axis), `aspect` its width."""
+
+    distance: tuple[float, float]
+    spread: float
+    normal_noise: float
+    size: tuple[float, float]
+    aspect: tuple[float, float]
+
+
+STANDARD_LEAVES = LeafLayout((1.0, 3.0), 1.6, 0.5, (0.6, 1.4), (0.4, 0.7))
+# The hard set's: larger, nearer and more in front of the fruit.
+LARGE_LEAVES = LeafLayout((1.0, 2.5), 1.2, 0.4, (1.0, 2.0), (0.5, 0.8))
+
+
+def _leaves(rng, centre, towards_camera, radius_m, count, layout: LeafLayout = STANDARD_LEAVES):
     meshes = []
     side = np.cross(towards_camera, [0.0, 0.0, 1.0])
     side /= np.linalg.norm(side)
     for _ in range(count):
         position = (
             centre
-            + rng.uniform(1.0, 3.0) * radius_m * towards_camera
-            + rng.uniform(-1.6, 1.6) * radius_m * side
-            + rng.uniform(-1.6, 1.6) * radius_m * np.array([0.0, 0.0, 1.0])
+            + rng.uniform(*layout.distance) * radius_m * towards_camera
+            + rng.uniform(-layout.spread, layout.spread) * radius_m * side
+            + rng.uniform(-layout.spread, layout.spread) * radius_m * np.array([0.0, 0.0, 1.0])
         )
-        normal = towards_camera + rng.normal(0.0, 0.5, 3)
-        a = rng.uniform(0.6, 1.4) * radius_m
-        meshes.append(_ellipse(position, normal, a, a * rng.uniform(0.4, 0.7)))
-    return meshes
-
-
-def _large_leaves(rng, centre, towards_camera, radius_m, count):
-    """The hard set's leaves: 1-2 fruit radii across, 1-2.5 radii in front, near the fruit."""
-    meshes = []
-    side = np.cross(towards_camera, [0.0, 0.0, 1.0])
-    side /= np.linalg.norm(side)
-    for _ in range(count):
-        position = (
-            centre
-            + rng.uniform(1.0, 2.5) * radius_m * towards_camera
-            + rng.uniform(-1.2, 1.2) * radius_m * side
-            + rng.uniform(-1.2, 1.2) * radius_m * np.array([0.0, 0.0, 1.0])
-        )
-        normal = towards_camera + rng.normal(0.0, 0.4, 3)
-        a = rng.uniform(1.0, 2.0) * radius_m
-        meshes.append(_ellipse(position, normal, a, a * rng.uniform(0.5, 0.8)))
+        normal = towards_camera + rng.normal(0.0, layout.normal_noise, 3)
+        a = rng.uniform(*layout.size) * radius_m
+        meshes.append(_ellipse(position, normal, a, a * rng.uniform(*layout.aspect)))
     return meshes
 
 
@@ -306,7 +305,8 @@ def make_case(
         if hard:
             eyes, towards_camera = _camera_travel(rng, species, centre, views)
             background = _ellipse(centre - 0.5 * towards_camera, towards_camera, 2.0, 2.0, 8)
-            leaves = _large_leaves(rng, centre, towards_camera, radius_m, int(rng.integers(2, 7)))
+            count = int(rng.integers(2, 7))
+            leaves = _leaves(rng, centre, towards_camera, radius_m, count, LARGE_LEAVES)
         else:
             eyes, towards_camera = _camera_arc(rng, species, centre, views)
             background = _ellipse(centre - 0.5 * towards_camera, towards_camera, 2.0, 2.0, 8)
