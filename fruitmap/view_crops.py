@@ -80,19 +80,7 @@ def cropped_for_completion(view: ViewObservation, min_padding_px: int) -> ViewOb
     """`view` cropped to its padded mask box, the margin at least `min_padding_px` (the
     completer's background-ray margin, so no background ray is lost); a view with an empty
     mask, or one the crop would not shrink, is returned as it is."""
-    mask = np.asarray(view.mask, dtype=bool)
-    rows = np.flatnonzero(mask.any(axis=1))
-    cols = np.flatnonzero(mask.any(axis=0))
-    if len(rows) == 0:
-        return view
-    box_height, box_width = rows[-1] + 1 - rows[0], cols[-1] + 1 - cols[0]
-    pad = max(padding_px(box_width, box_height), int(min_padding_px))
-    height, width = mask.shape
-    inside = rows[0] - pad > 0 or cols[0] - pad > 0
-    inside = inside or rows[-1] + 1 + pad < height or cols[-1] + 1 + pad < width
-    if not inside:
-        return view  # the crop would be the whole view
-    return crop_view(view.K, view.T_world_camera, view.depth_m, mask, padding=pad)
+    return cropped_around(view, np.zeros((0, 3)), min_padding_px)
 
 
 def cropped_around(

@@ -80,9 +80,9 @@ def run(args) -> int:
 
 
 def _shapes(args):
-    from fruitmap.cli.prior import _mesh_files
-    from fruitmap.shapes.scan_import import import_scan
+    """(mesh, file name) of the usable scans of --meshes (the others skipped and named, as in
+    `prior train`)."""
+    from fruitmap.cli.prior import _usable_meshes
 
-    return [
-        (import_scan(p, units=args.units, up_axis=args.up_axis), p.name) for p in _mesh_files(args)
-    ]
+    meshes, names = _usable_meshes(args)
+    return list(zip(meshes, names, strict=True))

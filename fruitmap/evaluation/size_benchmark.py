@@ -118,10 +118,9 @@ def mask_diameter_m(views) -> float:
 
 def true_diameter_m(case) -> float:
     """The equatorial diameter of the case's true mesh about its true axis."""
-    from fruitmap.geometry.fruit_size import fruit_size
+    from fruitmap.geometry.fruit_size import equatorial_diameter
 
-    mesh = case.mesh_world
-    return fruit_size(mesh.vertices, mesh.faces, case.T_world_object).equatorial_diameter_m
+    return equatorial_diameter(np.asarray(case.mesh_world.vertices), case.T_world_object)
 
 
 def size_cases(

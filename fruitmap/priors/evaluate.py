@@ -105,9 +105,9 @@ def evaluate_mesh_fit(prior: ShapePrior, mesh, seed: int, protocol: FitProtocol)
 
 def _diameter_mm(mesh) -> float:
     """Equatorial diameter (fruitmap.geometry.fruit_size) of an object-frame mesh, in mm."""
-    from fruitmap.geometry.fruit_size import fruit_size
+    from fruitmap.geometry.fruit_size import equatorial_diameter
 
-    return 1000.0 * fruit_size(mesh.vertices, mesh.faces, np.eye(4)).equatorial_diameter_m
+    return 1000.0 * equatorial_diameter(np.asarray(mesh.vertices), np.eye(4))
 
 
 def evaluate_meshes(
