@@ -17,6 +17,7 @@ BENCH_MODULES = [
     "fruitmap.cli.bench_rows",
     "fruitmap.cli.bench_service",
     "fruitmap.cli.bench_size",
+    "fruitmap.cli.bench_throughput",
 ]
 
 
