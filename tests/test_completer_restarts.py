@@ -72,7 +72,7 @@ def _pose_plausible(result, prior) -> bool:
 def test_a_mostly_unseen_fruit_is_refitted_whatever_its_first_fit_says(mostly_unseen):
     _, inp = mostly_unseen
     prior = load_prior("strawberry")
-    single = complete(_with(inp, restart_below_coverage=0.0), prior)
+    single = complete(_with(inp, restart_below_coverage=0.0, spread_below_coverage=0.0), prior)
     restarted = complete(inp, prior)  # the species' default: restart below 0.4
 
     # 0.29-0.35 over fit seeds 0-9: far below the threshold on any machine.
@@ -87,8 +87,10 @@ def test_a_mostly_unseen_fruit_is_refitted_whatever_its_first_fit_says(mostly_un
         assert _pose_plausible(restarted, prior)
     kept_first = "kept the first fit" in restarted.status_message
     assert kept_first == (_cost(restarted) == _cost(single))
-    # Only the restarted run has fits to spread its diameter over (size_spread.py).
-    assert single.size.diameter_range is None
+    # Only the restarted run has fits to spread its diameter and pose over (size_spread.py,
+    # pose_spread.py).
+    assert single.size.diameter_range is None and single.pose_spread is None
+    assert restarted.pose_spread is not None and restarted.pose_spread.fits <= 6
     spread = restarted.size.diameter_range
     assert spread is not None and 1 <= spread.fits <= 6
     assert spread.min_m <= restarted.size.equatorial_diameter_m <= spread.max_m

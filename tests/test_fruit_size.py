@@ -164,7 +164,7 @@ def prior(tmp_path_factory):
 def test_a_completion_reports_the_size_of_its_mesh(prior):
     from fruitmap.completer.pipeline import complete
 
-    result = complete(sphere_input(restart_below_coverage=0.0), prior)
+    result = complete(sphere_input(restart_below_coverage=0.0, spread_below_coverage=0.0), prior)
     size = result.size
     assert size == fruit_size(result.vertices_world, result.faces, result.T_world_object)
     assert 0.005 < size.equatorial_diameter_m < 0.1 and 0.005 < size.height_m < 0.1

@@ -231,6 +231,10 @@ def test_fruits_are_completed_paged_fetched_exported_and_watched(client, frames)
     row = dict(zip(header, first, strict=True))
     assert float(row["equatorial_diameter_m"]) == pytest.approx(fruit.size.equatorial_diameter_m)
     assert float(row["volume_m3"]) > 0 and row["mass_kg"] == ""  # no density defined
+    # A column either way: empty for a fruit completed by one fit (no pose spread).
+    spread = fruit.pose_spread if fruit.HasField("pose_spread") else None
+    expected = "" if spread is None else str(spread.axis_determined).lower()
+    assert row["axis_determined"] == expected
     chunks = list(
         client._stub.ExportMap(mapper_pb2.ExportMapRequest(session_id="robot-1", format=3))
     )

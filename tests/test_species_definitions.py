@@ -33,6 +33,7 @@ BEFORE = {
             latent_weight=3e-5,
             relative_decrease_tolerance=1e-2,
             hypothesis_iterations=2,
+            restart_below_coverage=0.2,  # decision 027
         ),
     ),
     "strawberry": dict(

@@ -211,6 +211,7 @@ def result_json(
 ) -> dict:
     """The result.json document of one completion; `definition`: the species definition it
     used (default the shipped one of its species)."""
+    from fruitmap.completer.pose_spread import pose_spread_json
     from fruitmap.geometry.fruit_size import size_json
 
     return {
@@ -231,6 +232,8 @@ def result_json(
         "points_contradicted_fraction": float(result.points_contradicted_fraction),
         # Height, equatorial diameter, volume, mass (docs/completer.md, "Fruit size").
         "size": size_json(result.size),
+        # Axis and centre spread of the equally good fits (docs/completer.md, "Pose spread").
+        "pose_spread": pose_spread_json(result.pose_spread),
         "points": len(inp.points_world),
         "views": len(inp.views),
         "server": server,

@@ -220,6 +220,7 @@ class BenchmarkReport:
         for the hard set, the table binned by the share of the surface seen."""
         table = markdown_table(self.summary, self.grpc_overhead)
         table += floor_lines(self.decoder_floor)
+        table += axis_flag_lines(self.runs)
         if self.config.case_set == "hard":
             table += "\nBy the share of the surface seen (mean over the bin's cases):\n\n"
             table += visibility_table(self.runs)
@@ -596,6 +597,40 @@ def decoder_floor(runs: list[CaseRun], rates: dict[str, DecoderRates]) -> dict[s
             rates=species_rates,
         )
     return floors
+
+
+# An axis further off than this is a wrong answer, not an imprecise one (issue targets).
+WRONG_AXIS_DEG = 45.0
+
+
+def axis_flag_lines(runs: list[CaseRun], variant: str = "full") -> str:
+    """Per species, how the `variant`'s fits with the axis more than WRONG_AXIS_DEG off were
+    reported: implausible, converged with the axis undetermined (pose_spread), or converged as
+    if the data fixed the axis; and how many of the others were flagged undetermined."""
+    lines = []
+    for species in dict.fromkeys(run.info.species for run in runs):
+        ok = [r for r in runs if r.info.species == species and r.variant == variant and r.ok]
+        if not ok:
+            continue
+        wrong = [r for r in ok if r.value("rotation_error_deg") > WRONG_AXIS_DEG]
+        right = [r for r in ok if r.value("rotation_error_deg") <= WRONG_AXIS_DEG]
+        implausible = sum(r.value("status") == "implausible" for r in wrong)
+        undetermined = sum(
+            r.value("status") != "implausible" and r.value("axis_determined") is False
+            for r in wrong
+        )
+        spread = sum(r.value("axis_determined") is not None for r in ok)
+        right_flagged = sum(
+            r.value("status") == "implausible" or r.value("axis_determined") is False for r in right
+        )
+        lines.append(
+            f"- {species}: {len(wrong)} of {len(ok)} fits with the axis > {WRONG_AXIS_DEG:g} deg "
+            f"off: {implausible} implausible, {undetermined} axis undetermined, "
+            f"{len(wrong) - implausible - undetermined} reported as if the axis were fixed; "
+            f"{right_flagged} of the other {len(right)} flagged (implausible or axis "
+            f"undetermined); pose spread measured for {spread}"
+        )
+    return "\n".join(lines) + ("\n" if lines else "")
 
 
 def floor_lines(floors: dict[str, DecoderFloor]) -> str:

@@ -70,6 +70,9 @@ class Score:
     observed_fraction: float
     contradicted_fraction: float
     points_contradicted_fraction: float
+    # The completion's pose spread (fruitmap.completer.pose_spread); NaN / None without one.
+    axis_spread_deg: float = float("nan")
+    axis_determined: bool | None = None
 
 
 def score(case: PartialFruitCase, result: CompletionResult) -> Score:
@@ -83,6 +86,7 @@ def score(case: PartialFruitCase, result: CompletionResult) -> Score:
     if len(result.faces) == 0:
         raise ValueError("an empty mesh has no score")
     shape = shape_metrics((result.vertices_world, result.faces), case.mesh_world)
+    spread = result.pose_spread
     return Score(
         chamfer_mm=shape["chamfer_mm"],
         fscore=shape["fscore"],
@@ -96,4 +100,6 @@ def score(case: PartialFruitCase, result: CompletionResult) -> Score:
         observed_fraction=float(result.observed_fraction),
         contradicted_fraction=float(result.contradicted_fraction),
         points_contradicted_fraction=float(result.points_contradicted_fraction),
+        axis_spread_deg=float("nan") if spread is None else float(spread.axis_spread_deg),
+        axis_determined=None if spread is None else bool(spread.axis_determined),
     )

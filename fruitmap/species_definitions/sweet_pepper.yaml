@@ -17,3 +17,4 @@ completer_defaults:
   latent_weight: 3.0e-5  # decision 010
   relative_decrease_tolerance: 0.01  # decision 011
   hypothesis_iterations: 2  # decision 011
+  restart_below_coverage: 0.2  # decision 027

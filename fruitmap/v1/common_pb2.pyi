@@ -152,3 +152,15 @@ class FruitSize(_message.Message):
     mass_kg: float
     diameter_range_m: DiameterRange
     def __init__(self, height_m: _Optional[float] = ..., equatorial_diameter_m: _Optional[float] = ..., volume_m3: _Optional[float] = ..., volume_watertight: _Optional[bool] = ..., mass_kg: _Optional[float] = ..., diameter_range_m: _Optional[_Union[DiameterRange, _Mapping]] = ...) -> None: ...
+
+class PoseSpread(_message.Message):
+    __slots__ = ("axis_spread_deg", "centre_spread_m", "fits", "axis_determined")
+    AXIS_SPREAD_DEG_FIELD_NUMBER: _ClassVar[int]
+    CENTRE_SPREAD_M_FIELD_NUMBER: _ClassVar[int]
+    FITS_FIELD_NUMBER: _ClassVar[int]
+    AXIS_DETERMINED_FIELD_NUMBER: _ClassVar[int]
+    axis_spread_deg: float
+    centre_spread_m: float
+    fits: int
+    axis_determined: bool
+    def __init__(self, axis_spread_deg: _Optional[float] = ..., centre_spread_m: _Optional[float] = ..., fits: _Optional[int] = ..., axis_determined: _Optional[bool] = ...) -> None: ...

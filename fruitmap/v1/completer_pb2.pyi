@@ -36,7 +36,7 @@ class View(_message.Message):
     def __init__(self, intrinsics: _Optional[_Union[_common_pb2.CameraIntrinsics, _Mapping]] = ..., t_world_camera: _Optional[_Union[_common_pb2.SE3, _Mapping]] = ..., depth: _Optional[_Union[_common_pb2.Image, _Mapping]] = ..., depth_scale: _Optional[float] = ..., mask: _Optional[_Union[_common_pb2.Image, _Mapping]] = ..., instance_id: _Optional[int] = ...) -> None: ...
 
 class CompletionParameters(_message.Message):
-    __slots__ = ("surface_weight", "depth_weight", "mask_weight", "latent_weight", "max_iterations", "surface_points", "foreground_pixels", "background_pixels", "ray_samples", "occlusion_threshold_m", "surface_noise_m", "mesh_resolution_m", "damping", "seed", "use_surface_term", "use_depth_term", "use_mask_term", "use_latent_term", "rotation_hypotheses", "relative_decrease_tolerance", "restart_below_coverage", "restart_rotations", "max_contradicted_excess")
+    __slots__ = ("surface_weight", "depth_weight", "mask_weight", "latent_weight", "max_iterations", "surface_points", "foreground_pixels", "background_pixels", "ray_samples", "occlusion_threshold_m", "surface_noise_m", "mesh_resolution_m", "damping", "seed", "use_surface_term", "use_depth_term", "use_mask_term", "use_latent_term", "rotation_hypotheses", "relative_decrease_tolerance", "restart_below_coverage", "restart_rotations", "max_contradicted_excess", "spread_below_coverage", "max_axis_spread_deg")
     SURFACE_WEIGHT_FIELD_NUMBER: _ClassVar[int]
     DEPTH_WEIGHT_FIELD_NUMBER: _ClassVar[int]
     MASK_WEIGHT_FIELD_NUMBER: _ClassVar[int]
@@ -60,6 +60,8 @@ class CompletionParameters(_message.Message):
     RESTART_BELOW_COVERAGE_FIELD_NUMBER: _ClassVar[int]
     RESTART_ROTATIONS_FIELD_NUMBER: _ClassVar[int]
     MAX_CONTRADICTED_EXCESS_FIELD_NUMBER: _ClassVar[int]
+    SPREAD_BELOW_COVERAGE_FIELD_NUMBER: _ClassVar[int]
+    MAX_AXIS_SPREAD_DEG_FIELD_NUMBER: _ClassVar[int]
     surface_weight: float
     depth_weight: float
     mask_weight: float
@@ -83,7 +85,9 @@ class CompletionParameters(_message.Message):
     restart_below_coverage: float
     restart_rotations: int
     max_contradicted_excess: float
-    def __init__(self, surface_weight: _Optional[float] = ..., depth_weight: _Optional[float] = ..., mask_weight: _Optional[float] = ..., latent_weight: _Optional[float] = ..., max_iterations: _Optional[int] = ..., surface_points: _Optional[int] = ..., foreground_pixels: _Optional[int] = ..., background_pixels: _Optional[int] = ..., ray_samples: _Optional[int] = ..., occlusion_threshold_m: _Optional[float] = ..., surface_noise_m: _Optional[float] = ..., mesh_resolution_m: _Optional[float] = ..., damping: _Optional[float] = ..., seed: _Optional[int] = ..., use_surface_term: _Optional[bool] = ..., use_depth_term: _Optional[bool] = ..., use_mask_term: _Optional[bool] = ..., use_latent_term: _Optional[bool] = ..., rotation_hypotheses: _Optional[int] = ..., relative_decrease_tolerance: _Optional[float] = ..., restart_below_coverage: _Optional[float] = ..., restart_rotations: _Optional[int] = ..., max_contradicted_excess: _Optional[float] = ...) -> None: ...
+    spread_below_coverage: float
+    max_axis_spread_deg: float
+    def __init__(self, surface_weight: _Optional[float] = ..., depth_weight: _Optional[float] = ..., mask_weight: _Optional[float] = ..., latent_weight: _Optional[float] = ..., max_iterations: _Optional[int] = ..., surface_points: _Optional[int] = ..., foreground_pixels: _Optional[int] = ..., background_pixels: _Optional[int] = ..., ray_samples: _Optional[int] = ..., occlusion_threshold_m: _Optional[float] = ..., surface_noise_m: _Optional[float] = ..., mesh_resolution_m: _Optional[float] = ..., damping: _Optional[float] = ..., seed: _Optional[int] = ..., use_surface_term: _Optional[bool] = ..., use_depth_term: _Optional[bool] = ..., use_mask_term: _Optional[bool] = ..., use_latent_term: _Optional[bool] = ..., rotation_hypotheses: _Optional[int] = ..., relative_decrease_tolerance: _Optional[float] = ..., restart_below_coverage: _Optional[float] = ..., restart_rotations: _Optional[int] = ..., max_contradicted_excess: _Optional[float] = ..., spread_below_coverage: _Optional[float] = ..., max_axis_spread_deg: _Optional[float] = ...) -> None: ...
 
 class CompleteRequest(_message.Message):
     __slots__ = ("species", "points", "views", "parameters", "include_ply", "request_id")
@@ -114,7 +118,7 @@ class Timings(_message.Message):
     def __init__(self, total_s: _Optional[float] = ..., initialise_s: _Optional[float] = ..., optimise_s: _Optional[float] = ..., mesh_s: _Optional[float] = ...) -> None: ...
 
 class CompleteResponse(_message.Message):
-    __slots__ = ("request_id", "species", "t_world_object", "scale", "latent", "mesh", "status", "status_message", "iterations", "converged", "term_costs", "cost_history", "timings", "observed_fraction", "contradicted_fraction", "points_contradicted_fraction", "size")
+    __slots__ = ("request_id", "species", "t_world_object", "scale", "latent", "mesh", "status", "status_message", "iterations", "converged", "term_costs", "cost_history", "timings", "observed_fraction", "contradicted_fraction", "points_contradicted_fraction", "size", "pose_spread")
     class TermCostsEntry(_message.Message):
         __slots__ = ("key", "value")
         KEY_FIELD_NUMBER: _ClassVar[int]
@@ -139,6 +143,7 @@ class CompleteResponse(_message.Message):
     CONTRADICTED_FRACTION_FIELD_NUMBER: _ClassVar[int]
     POINTS_CONTRADICTED_FRACTION_FIELD_NUMBER: _ClassVar[int]
     SIZE_FIELD_NUMBER: _ClassVar[int]
+    POSE_SPREAD_FIELD_NUMBER: _ClassVar[int]
     request_id: str
     species: str
     t_world_object: _common_pb2.Sim3
@@ -156,7 +161,8 @@ class CompleteResponse(_message.Message):
     contradicted_fraction: float
     points_contradicted_fraction: float
     size: _common_pb2.FruitSize
-    def __init__(self, request_id: _Optional[str] = ..., species: _Optional[str] = ..., t_world_object: _Optional[_Union[_common_pb2.Sim3, _Mapping]] = ..., scale: _Optional[float] = ..., latent: _Optional[_Iterable[float]] = ..., mesh: _Optional[_Union[_common_pb2.Mesh, _Mapping]] = ..., status: _Optional[_Union[CompletionStatus, str]] = ..., status_message: _Optional[str] = ..., iterations: _Optional[int] = ..., converged: _Optional[bool] = ..., term_costs: _Optional[_Mapping[str, float]] = ..., cost_history: _Optional[_Iterable[float]] = ..., timings: _Optional[_Union[Timings, _Mapping]] = ..., observed_fraction: _Optional[float] = ..., contradicted_fraction: _Optional[float] = ..., points_contradicted_fraction: _Optional[float] = ..., size: _Optional[_Union[_common_pb2.FruitSize, _Mapping]] = ...) -> None: ...
+    pose_spread: _common_pb2.PoseSpread
+    def __init__(self, request_id: _Optional[str] = ..., species: _Optional[str] = ..., t_world_object: _Optional[_Union[_common_pb2.Sim3, _Mapping]] = ..., scale: _Optional[float] = ..., latent: _Optional[_Iterable[float]] = ..., mesh: _Optional[_Union[_common_pb2.Mesh, _Mapping]] = ..., status: _Optional[_Union[CompletionStatus, str]] = ..., status_message: _Optional[str] = ..., iterations: _Optional[int] = ..., converged: _Optional[bool] = ..., term_costs: _Optional[_Mapping[str, float]] = ..., cost_history: _Optional[_Iterable[float]] = ..., timings: _Optional[_Union[Timings, _Mapping]] = ..., observed_fraction: _Optional[float] = ..., contradicted_fraction: _Optional[float] = ..., points_contradicted_fraction: _Optional[float] = ..., size: _Optional[_Union[_common_pb2.FruitSize, _Mapping]] = ..., pose_spread: _Optional[_Union[_common_pb2.PoseSpread, _Mapping]] = ...) -> None: ...
 
 class ListPriorsRequest(_message.Message):
     __slots__ = ()

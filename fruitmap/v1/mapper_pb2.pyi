@@ -234,7 +234,7 @@ class StreamFramesResponse(_message.Message):
     def __init__(self, frame_index: _Optional[int] = ..., status: _Optional[_Union[FrameStatus, str]] = ..., message: _Optional[str] = ..., fruits_tracked: _Optional[int] = ..., new_fruit_ids: _Optional[_Iterable[int]] = ..., frozen_fruit_ids: _Optional[_Iterable[int]] = ..., integrate_s: _Optional[float] = ..., label_fruits: _Optional[_Iterable[_Union[LabelFruit, _Mapping]]] = ..., reason: _Optional[str] = ...) -> None: ...
 
 class Fruit(_message.Message):
-    __slots__ = ("session_id", "fruit_id", "species", "status", "status_message", "t_world_object", "scale", "latent", "observations", "centre", "mesh", "observed_fraction", "contradicted_fraction", "points_contradicted_fraction", "iterations", "completion_s", "updated_unix_s", "size")
+    __slots__ = ("session_id", "fruit_id", "species", "status", "status_message", "t_world_object", "scale", "latent", "observations", "centre", "mesh", "observed_fraction", "contradicted_fraction", "points_contradicted_fraction", "iterations", "completion_s", "updated_unix_s", "size", "pose_spread")
     SESSION_ID_FIELD_NUMBER: _ClassVar[int]
     FRUIT_ID_FIELD_NUMBER: _ClassVar[int]
     SPECIES_FIELD_NUMBER: _ClassVar[int]
@@ -253,6 +253,7 @@ class Fruit(_message.Message):
     COMPLETION_S_FIELD_NUMBER: _ClassVar[int]
     UPDATED_UNIX_S_FIELD_NUMBER: _ClassVar[int]
     SIZE_FIELD_NUMBER: _ClassVar[int]
+    POSE_SPREAD_FIELD_NUMBER: _ClassVar[int]
     session_id: str
     fruit_id: int
     species: str
@@ -271,7 +272,8 @@ class Fruit(_message.Message):
     completion_s: float
     updated_unix_s: float
     size: _common_pb2.FruitSize
-    def __init__(self, session_id: _Optional[str] = ..., fruit_id: _Optional[int] = ..., species: _Optional[str] = ..., status: _Optional[_Union[FruitStatus, str]] = ..., status_message: _Optional[str] = ..., t_world_object: _Optional[_Union[_common_pb2.Sim3, _Mapping]] = ..., scale: _Optional[float] = ..., latent: _Optional[_Iterable[float]] = ..., observations: _Optional[int] = ..., centre: _Optional[_Union[_common_pb2.Vector3, _Mapping]] = ..., mesh: _Optional[_Union[_common_pb2.Mesh, _Mapping]] = ..., observed_fraction: _Optional[float] = ..., contradicted_fraction: _Optional[float] = ..., points_contradicted_fraction: _Optional[float] = ..., iterations: _Optional[int] = ..., completion_s: _Optional[float] = ..., updated_unix_s: _Optional[float] = ..., size: _Optional[_Union[_common_pb2.FruitSize, _Mapping]] = ...) -> None: ...
+    pose_spread: _common_pb2.PoseSpread
+    def __init__(self, session_id: _Optional[str] = ..., fruit_id: _Optional[int] = ..., species: _Optional[str] = ..., status: _Optional[_Union[FruitStatus, str]] = ..., status_message: _Optional[str] = ..., t_world_object: _Optional[_Union[_common_pb2.Sim3, _Mapping]] = ..., scale: _Optional[float] = ..., latent: _Optional[_Iterable[float]] = ..., observations: _Optional[int] = ..., centre: _Optional[_Union[_common_pb2.Vector3, _Mapping]] = ..., mesh: _Optional[_Union[_common_pb2.Mesh, _Mapping]] = ..., observed_fraction: _Optional[float] = ..., contradicted_fraction: _Optional[float] = ..., points_contradicted_fraction: _Optional[float] = ..., iterations: _Optional[int] = ..., completion_s: _Optional[float] = ..., updated_unix_s: _Optional[float] = ..., size: _Optional[_Union[_common_pb2.FruitSize, _Mapping]] = ..., pose_spread: _Optional[_Union[_common_pb2.PoseSpread, _Mapping]] = ...) -> None: ...
 
 class ListFruitsRequest(_message.Message):
     __slots__ = ("session_id", "page_size", "page_token", "species", "statuses")

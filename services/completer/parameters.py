@@ -130,6 +130,20 @@ class CompletionParams(BaseModel):
         "starts (0 = never); per species (decision 012)",
     )
     restart_rotations: int = Field(5, ge=1, le=64, description="starts of those refits")
+    spread_below_coverage: float = Field(
+        0.5,
+        ge=0.0,
+        le=1.0,
+        description="a fit observed below this fraction is also fitted from the restart "
+        "rotations to measure the pose spread; the first fit is kept (0 = never; decision 027)",
+    )
+    max_axis_spread_deg: float = Field(
+        30.0,
+        ge=0.0,
+        le=180.0,
+        description="equally good fits whose axes are further apart leave the axis "
+        "undetermined (decision 027)",
+    )
     max_contradicted_excess: float = Field(
         0.15,
         ge=0.0,

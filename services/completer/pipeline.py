@@ -30,6 +30,7 @@ from fruitmap.completer.initialisation import (
     tilt_hypotheses,
 )
 from fruitmap.completer.meshing import check_resolution, mesh_from_sdf
+from fruitmap.completer.pose_spread import pose_spread
 from fruitmap.completer.problem import CompletionProblem
 from fruitmap.completer.regulariser import LatentBlock
 from fruitmap.completer.rendering import RenderBlock, sample_rays
@@ -242,10 +243,17 @@ def _complete(
         contradicted = contradicted_fraction(vertices, check_views)
     with timer.step("size"):
         size = _size(fruit, fit, mesh, restarts, stop_check)
+    spread = pose_spread(restarts, fruit.params.max_axis_spread_deg)
     status, message = _status(
         fit, fruit, contradicted, initial.points_contradicted, refit_note + restart_note
     )
-    return _result(inp, fit, mesh, status, message, timer, contradicted, initial, size)
+    if spread is not None and not spread.axis_determined:
+        message += (
+            f"; axis undetermined: {spread.fits} fits from different rotations explain the data "
+            f"about equally well with axes up to {spread.axis_spread_deg:.0f} deg apart"
+        )
+    result = _result(inp, fit, mesh, status, message, timer, contradicted, initial, size)
+    return replace(result, pose_spread=spread)
 
 
 def _result(
@@ -510,23 +518,28 @@ def _restart(
     solver: _Solver, fit: lm.LmResult, mesh: _Mesh, fruit: _Fruit, initial: _Start, allowed: bool
 ) -> tuple[lm.LmResult, _Mesh, str, RestartFits | None]:
     """A fit whose mesh the points mostly did not cover is refitted from several rotations, and
-    the lowest-cost plausible fit is kept and meshed (decision 012). Not for a given start.
-    Also returns every full fit (None without restarts) for the diameter range."""
+    the lowest-cost plausible fit is kept and meshed (decision 012); below the spread threshold
+    only, the refits measure the pose spread and the first fit is kept (decision 027). Not for
+    a given start. Also returns every full fit (None without refits) for the spreads."""
     params, guess = fruit.params, initial.guess
     threshold = params.restart_below_coverage
-    if not (allowed and params.restart_rotations > 0 and mesh.observed_fraction < threshold):
+    restart = mesh.observed_fraction < threshold
+    probe = mesh.observed_fraction < params.spread_below_coverage
+    if not (allowed and (restart or probe)):
         return fit, mesh, "", None
     starts = _rotation_starts(
         guess, fruit.prior, params.restart_rotations, params.hypothesis_tilt_deg
     )
     candidates = [fit] + [solver.fit(state) for state in starts]
+    first_diameter_m = equatorial_diameter(mesh.vertices_world, fit.state.T_world_object)
+    if not restart:
+        return fit, mesh, "", RestartFits(candidates, 0, {0: first_diameter_m})
     kept = _lowest_cost_plausible(candidates, fruit.bounds)
     note = (
         f"; observed fraction {mesh.observed_fraction:.2f} < {threshold:g}: refitted "
         f"from {len(starts)} rotations, kept "
         + ("the first fit" if kept == 0 else f"rotation {kept - 1} (0 = upright)")
     )
-    first_diameter_m = equatorial_diameter(mesh.vertices_world, fit.state.T_world_object)
     restarts = RestartFits(candidates, kept, {0: first_diameter_m})
     if kept == 0:
         return fit, mesh, note, restarts

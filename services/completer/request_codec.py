@@ -29,6 +29,7 @@ from fruitmap.completer.types import (
 from fruitmap.errors import InvalidArgumentError
 from fruitmap.rpc import arrays
 from fruitmap.rpc.fruit_size_codec import size_from_proto, size_to_proto
+from fruitmap.rpc.pose_spread_codec import pose_spread_from_proto, pose_spread_to_proto
 from fruitmap.species import SPECIES
 from fruitmap.v1 import completer_pb2
 
@@ -352,6 +353,8 @@ def response_from_result(
     )
     if result.size is not None:
         response.size.CopyFrom(size_to_proto(result.size))
+    if result.pose_spread is not None:
+        response.pose_spread.CopyFrom(pose_spread_to_proto(result.pose_spread))
     return response
 
 
@@ -381,4 +384,7 @@ def result_from_response(response: completer_pb2.CompleteResponse) -> Completion
         contradicted_fraction=response.contradicted_fraction,
         points_contradicted_fraction=response.points_contradicted_fraction,
         size=size_from_proto(response.size) if response.HasField("size") else None,
+        pose_spread=pose_spread_from_proto(response.pose_spread)
+        if response.HasField("pose_spread")
+        else None,
     )

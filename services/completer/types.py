@@ -10,6 +10,7 @@ import numpy as np
 
 from fruitmap.completer.decoder_work import DecoderWork
 from fruitmap.completer.parameters import CompletionParams
+from fruitmap.completer.pose_spread import PoseSpread
 from fruitmap.geometry.fruit_size import FruitSize
 
 
@@ -64,6 +65,9 @@ class CompletionResult:
     size: FruitSize | None = None
     # Decoder points and calls of this completion (decoder_work.py); in-process only.
     decoder_work: DecoderWork | None = None
+    # Axis and centre spread of the fits that explain the data about equally well
+    # (pose_spread.py); None with a single fit.
+    pose_spread: PoseSpread | None = None
 
 
 # Called between LM iterations; raises (DeadlineExceededError / CancelledError) to stop.

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from fruitmap.completer.pose_spread import PoseSpread, pose_spread_json
 from fruitmap.completer.types import CompletionResult, CompletionStatus, ViewObservation
 from fruitmap.errors import FailedPreconditionError
 from fruitmap.geometry.fruit_size import FruitSize, fruit_size, size_json
@@ -59,6 +60,7 @@ def _result_meta(result: CompletionResult) -> dict:
         "contradicted_fraction": result.contradicted_fraction,
         "points_contradicted_fraction": result.points_contradicted_fraction,
         "size": size_json(result.size),
+        "pose_spread": pose_spread_json(result.pose_spread),
     }
 
 
@@ -84,6 +86,10 @@ def _result_from(meta: dict, vertices: np.ndarray, faces: np.ndarray) -> Complet
         size=FruitSize.from_json(meta["size"])
         if meta.get("size") is not None
         else _measured_size(meta, vertices, faces),
+        # None for a single fit, and in checkpoints written before the spread existed.
+        pose_spread=PoseSpread.from_json(meta["pose_spread"])
+        if meta.get("pose_spread") is not None
+        else None,
     )
 
 

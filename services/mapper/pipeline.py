@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from fruitmap.completer.pose_spread import pose_spread_json
 from fruitmap.geometry.fruit_size import size_json
 from fruitmap.mapper.frame import frame_from_sequence
 from fruitmap.mapper.map.fruit_submap import FruitSubmap
@@ -67,6 +68,7 @@ def fruit_record(submap: FruitSubmap) -> FruitRecord:
         "contradicted_fraction": result.contradicted_fraction,
         "points_contradicted_fraction": result.points_contradicted_fraction,
         "size": size_json(result.size),  # docs/completer.md, "Fruit size"
+        "pose_spread": pose_spread_json(result.pose_spread),  # docs/completer.md, "Pose spread"
     }
     return FruitRecord(
         submap.fruit_id,

@@ -30,6 +30,7 @@ from fruitmap.mapper.metrics import MapperMetrics
 from fruitmap.mapper.session import SessionInfo, SessionRegistry, SessionState
 from fruitmap.rpc.arrays import intrinsics_from_proto, mesh_to_proto, sim3_to_proto
 from fruitmap.rpc.fruit_size_codec import size_to_proto
+from fruitmap.rpc.pose_spread_codec import pose_spread_to_proto
 from fruitmap.rpc.status import translate_errors
 from fruitmap.v1 import common_pb2, mapper_pb2, mapper_pb2_grpc
 
@@ -102,6 +103,8 @@ def fruit_to_proto(session_id: str, submap: FruitSubmap, include_mesh: bool) -> 
         message.completion_s = float(result.timings.get("total_s", 0.0))
         if result.size is not None:
             message.size.CopyFrom(size_to_proto(result.size))
+        if result.pose_spread is not None:
+            message.pose_spread.CopyFrom(pose_spread_to_proto(result.pose_spread))
         centre = result.T_world_object[:3, 3]
     else:
         centre = submap.centre()
@@ -349,6 +352,17 @@ def _size_cells(size: dict | None) -> list[str]:
     return ["" if value is None else f"{value:.9g}" for value in values]
 
 
+# The CSV export's pose spread columns (docs/completer.md, "Pose spread"); empty with one fit.
+POSE_SPREAD_COLUMNS = ["axis_spread_deg", "axis_determined"]
+
+
+def _pose_spread_cells(spread: dict | None) -> list[str]:
+    """The POSE_SPREAD_COLUMNS cells of a fruits.json `pose_spread` object (None: empty)."""
+    if spread is None:
+        return ["", ""]
+    return [f"{spread['axis_spread_deg']:.3g}", "true" if spread["axis_determined"] else "false"]
+
+
 def _export(session, export_format) -> tuple[bytes, str]:
     from fruitmap.mapper.pipeline import fruit_record, write_map
 
@@ -361,9 +375,8 @@ def _export(session, export_format) -> tuple[bytes, str]:
     if export_format == mapper_pb2.EXPORT_FORMAT_CSV:
         text = io.StringIO()
         writer = csv.writer(text)
-        writer.writerow(
-            ["id", "species", "status", "observations", "x", "y", "z", "scale", *SIZE_COLUMNS]
-        )
+        columns = ["id", "species", "status", "observations", "x", "y", "z", "scale"]
+        writer.writerow(columns + SIZE_COLUMNS + POSE_SPREAD_COLUMNS)
         with session.mapper.locked():
             for submap in session.mapper.fruits():
                 record = fruit_record(submap)
@@ -377,6 +390,7 @@ def _export(session, export_format) -> tuple[bytes, str]:
                     + [f"{c:.6f}" for c in centre]
                     + ["" if record.scale is None else f"{record.scale:.6f}"]
                     + _size_cells(record.extra.get("size"))
+                    + _pose_spread_cells(record.extra.get("pose_spread"))
                 )
         return text.getvalue().encode(), f"{name}-fruits.csv"
     if export_format == mapper_pb2.EXPORT_FORMAT_ZIP:
