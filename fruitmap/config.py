@@ -66,12 +66,14 @@ class CompleterSettings(ServerSettings):
     model_config = SettingsConfigDict(env_prefix="FRUITMAP_COMPLETER_", extra="forbid")
 
     port: int = Field(50051, ge=0, le=65535)
+    # One completion a process: two in one process share its interpreter lock and were
+    # measured slower than one (decision 028); scale with one worker process per core instead.
     max_concurrent_requests: int = Field(
-        2, ge=1, description="completions run at once; more get RESOURCE_EXHAUSTED"
+        1, ge=1, description="completions run at once; more get RESOURCE_EXHAUSTED"
     )
     device: str = Field("cpu", description="torch device: cpu or cuda")
-    # Cores used = max_concurrent_requests x torch_threads: 2 x 1 fits a 2-core worker (torch
-    # thread pools on an oversubscribed machine were measured up to 20x slower).
+    # One torch thread: two per completion collapse 3x beside a busy core and 7x when two
+    # workers share two cores (decision 028).
     torch_threads: int = Field(1, ge=1, description="torch intra-op threads per completion")
     # In-range parameters can still ask for minutes of work (64 rotation hypotheses and 64
     # restarts of a 28 KB request took 82 s): past this a request ends and frees its slot.

@@ -113,5 +113,5 @@ def test_server_info_reports_versions_and_limits(completer_server):
         stub = completer_pb2_grpc.CompleterServiceStub(channel)
         info = stub.GetServerInfo(completer_pb2.GetServerInfoRequest(), timeout=5)
     assert info.api_version == "fruitmap.v1"
-    assert info.max_concurrent_requests == 2
+    assert info.max_concurrent_requests == 1  # the default (decision 028)
     assert info.active_requests == 0

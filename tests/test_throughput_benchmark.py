@@ -183,3 +183,28 @@ def test_the_cli_refuses_bad_options_with_a_message(option, tmp_path, capsys):
     err = capsys.readouterr().err
     assert "[BAD_ARG]" in err and option[1] in err
     assert not any(tmp_path.iterdir())  # refused before anything ran
+
+
+def _run(repeat: int, wall_s: float, latencies: list[float], load: str = "quiet"):
+    return throughput_benchmark.ThroughputRun(
+        workers=2, slots=1, threads=1, load=load, requests=len(latencies),
+        completed=len(latencies), failures_by_reason={}, wall_s=wall_s, latencies_s=latencies,
+        retries_busy=1, retries_unavailable=0, cores=2, loadavg_before=(0.0, 0.0, 0.0),
+        warm_up_failures_by_reason={}, repeat=repeat,
+    )  # fmt: skip
+
+
+def test_repeats_make_one_row_with_the_median_rate_and_its_range():
+    runs = [_run(0, 4.0, [1.0] * 4), _run(1, 2.0, [0.5] * 4), _run(2, 8.0, [2.0] * 4)]
+    rows = throughput_benchmark.markdown_table(runs).splitlines()[2:]
+    assert len(rows) == 1
+    cells = [cell.strip() for cell in rows[0].strip("|").split("|")]
+    assert cells[4] == "1.000 (0.500-2.000)"  # completions/s: median of 1, 2 and 0.5
+    assert cells[5] == "0.500"  # per core
+    assert cells[6] == "1.00" and cells[8] == "3"  # latency over all requests; retries summed
+
+
+def test_repeats_below_one_are_refused():
+    with pytest.raises(InvalidArgumentError) as error:
+        ThroughputConfig(repeats=0).check()
+    assert error.value.reason == "BAD_ARG" and "--repeats" in str(error.value)

@@ -40,6 +40,12 @@ def register(subparsers) -> None:
     parser.add_argument(
         "--requests", type=int, default=24, help="timed completions a row (default 24)"
     )
+    parser.add_argument(
+        "--repeats",
+        type=int,
+        default=1,
+        help="measure the whole grid this many times in turn; the table shows medians (default 1)",
+    )
     parser.add_argument("--species", default="sweet_pepper", help="(default sweet_pepper)")
     parser.add_argument(
         "--distinct-cases", type=int, default=10, help="partial fruits sent in turn (default 10)"
@@ -67,6 +73,7 @@ def config_from_args(args: argparse.Namespace):
         configs=parse_configs(args.configs),
         loads=parse_loads(args.loads),
         requests=args.requests,
+        repeats=args.repeats,
         species=args.species,
         distinct_cases=args.distinct_cases,
         burner_processes=args.burner_processes,

@@ -87,7 +87,8 @@ def register(subparsers) -> None:
         "--max-concurrent",
         type=int,
         dest="max_concurrent_requests",
-        help="completions at once (default 2); more get RESOURCE_EXHAUSTED",
+        help="completions at once (default 1: run one worker per core); more get "
+        "RESOURCE_EXHAUSTED",
     )
     completer.add_argument(
         "--max-request-s",

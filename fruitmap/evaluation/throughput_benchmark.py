@@ -108,6 +108,7 @@ class ThroughputConfig:
     configs: tuple[WorkerConfig, ...] = DEFAULT_CONFIGS
     loads: tuple[str, ...] = LOADS
     requests: int = 24
+    repeats: int = 1  # the grid measured this many times in turn (host drift hits every row)
     species: str = "sweet_pepper"
     distinct_cases: int = 10
     burner_processes: int = 1
@@ -120,10 +121,11 @@ class ThroughputConfig:
         for config in self.configs:
             config.check()
         parse_loads(",".join(self.loads))
-        if min(self.requests, self.distinct_cases, self.burner_processes) < 1:
+        if min(self.requests, self.repeats, self.distinct_cases, self.burner_processes) < 1:
             raise InvalidArgumentError(
-                f"--requests ({self.requests}), --distinct-cases ({self.distinct_cases}) and "
-                f"--burner-processes ({self.burner_processes}) must each be >= 1",
+                f"--requests ({self.requests}), --repeats ({self.repeats}), --distinct-cases "
+                f"({self.distinct_cases}) and --burner-processes ({self.burner_processes}) must "
+                "each be >= 1",
                 reason="BAD_ARG",
             )
         if not self.timeout_s > 0:
@@ -133,6 +135,7 @@ class ThroughputConfig:
         """The command line of this configuration, every option spelled out."""
         parts = ["fruitmap bench throughput", f"--configs {','.join(map(str, self.configs))}"]
         parts += [f"--loads {','.join(self.loads)}", f"--requests {self.requests}"]
+        parts += [f"--repeats {self.repeats}"]
         parts += [f"--species {self.species}", f"--distinct-cases {self.distinct_cases}"]
         parts += [f"--burner-processes {self.burner_processes}"]
         if out is not None:
@@ -160,6 +163,7 @@ class ThroughputRun:
     warm_up_failures_by_reason: dict[str, int]
     burner_processes: int = 0
     burner_iterations_per_s: float | None = None  # contended runs only
+    repeat: int = 0  # which pass over the grid (ThroughputConfig.repeats)
 
     @property
     def config(self) -> str:
@@ -221,7 +225,7 @@ class ThroughputReport:
     def markdown(self, out: str | Path | None = None) -> str:
         return markdown_table(self.runs) + (
             f"\nCommand: `{self.config.command(out)}` ({self.provenance['machine']}, "
-            f"{self.cores} cores usable, {self.config.requests} requests a row, "
+            f"{self.cores} cores usable, {self.config.requests} requests a row and repeat, "
             f"{self.config.species}; {self.provenance['date']}, commit "
             f"{self.provenance['git_commit'] or 'unknown'}).\n"
         )
@@ -237,21 +241,36 @@ class ThroughputReport:
 
 
 def markdown_table(runs: list[ThroughputRun]) -> str:
-    """One row per configuration and load."""
+    """One row per configuration and load: completions/s the median over the repeats (with
+    their range), latencies over every request of the repeats, retries and failures summed."""
     lines = [
-        "| workers | slots | threads | load | completions/s | completions/s/core "
+        "| workers | slots | threads | load | completions/s (range) | completions/s/core "
         "| median latency s | p90 latency s | busy retries | failures | burner it/s |",
         "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
+    groups: dict[tuple[str, str], list[ThroughputRun]] = {}
     for run in runs:
-        reasons = ", ".join(f"{k} {v}" for k, v in sorted(run.failures_by_reason.items()))
-        burner = run.burner_iterations_per_s
+        groups.setdefault((run.config, run.load), []).append(run)
+    for group in groups.values():
+        first = group[0]
+        rates = [run.completions_per_s for run in group]
+        rate = float(np.median(rates))
+        spread = f" ({min(rates):.3f}-{max(rates):.3f})" if len(group) > 1 else ""
+        latencies = [latency for run in group for latency in run.latencies_s]
+        median = float(np.median(latencies)) if latencies else float("nan")
+        p90 = float(np.percentile(latencies, 90)) if latencies else float("nan")
+        reasons: Counter = Counter()
+        for run in group:
+            reasons.update(run.failures_by_reason)
+        failed = sum(run.failed for run in group)
+        reason_text = ", ".join(f"{k} {v}" for k, v in sorted(reasons.items()))
+        burners = [r.burner_iterations_per_s for r in group if r.burner_iterations_per_s]
+        burner = f"{float(np.median(burners)):.3g}" if burners else "-"
         lines.append(
-            f"| {run.workers} | {run.slots} | {run.threads} | {run.load} "
-            f"| {run.completions_per_s:.3f} | {run.completions_per_s_per_core:.3f} "
-            f"| {run.median_latency_s:.2f} | {run.p90_latency_s:.2f} | {run.retries_busy} "
-            f"| {run.failed}{f' ({reasons})' if reasons else ''} "
-            f"| {'-' if burner is None else f'{burner:.3g}'} |"
+            f"| {first.workers} | {first.slots} | {first.threads} | {first.load} "
+            f"| {rate:.3f}{spread} | {rate / first.cores:.3f} | {median:.2f} | {p90:.2f} "
+            f"| {sum(run.retries_busy for run in group)} "
+            f"| {failed}{f' ({reason_text})' if reason_text else ''} | {burner} |"
         )
     return "\n".join(lines) + "\n"
 
@@ -271,15 +290,17 @@ class ThroughputBenchmark:
         started = time.perf_counter()
         inputs = [case.inp for case in wire_cases(self.config.species, self.config.distinct_cases)]
         runs = []
-        for config in self.config.configs:
-            for load in self.config.loads:
-                run = self._measure(config, load, inputs)
-                runs.append(run)
-                self.progress(
-                    f"{config} {load}: {run.completions_per_s:.3f} completions/s, median "
-                    f"{run.median_latency_s:.2f} s, {run.failed} failed, "
-                    f"{run.retries_busy} busy retries"
-                )
+        for repeat in range(self.config.repeats):
+            for config in self.config.configs:
+                for load in self.config.loads:
+                    run = self._measure(config, load, inputs)
+                    run.repeat = repeat
+                    runs.append(run)
+                    self.progress(
+                        f"{config} {load} (repeat {repeat + 1}): {run.completions_per_s:.3f} "
+                        f"completions/s, median {run.median_latency_s:.2f} s, {run.failed} "
+                        f"failed, {run.retries_busy} busy retries"
+                    )
         return ThroughputReport(self.config, source, _cores(), time.perf_counter() - started, runs)
 
     def _measure(self, config: WorkerConfig, load: str, inputs: list) -> ThroughputRun:
