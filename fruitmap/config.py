@@ -72,8 +72,8 @@ class CompleterSettings(ServerSettings):
         1, ge=1, description="completions run at once; more get RESOURCE_EXHAUSTED"
     )
     device: str = Field("cpu", description="torch device: cpu or cuda")
-    # One torch thread: two per completion collapse 3x beside a busy core and 7x when two
-    # workers share two cores (decision 028).
+    # One torch thread: two per completion lose 3x beside a busy core, and two such workers
+    # on two cores finish a tenth of what two one-thread workers do (decision 028).
     torch_threads: int = Field(1, ge=1, description="torch intra-op threads per completion")
     # In-range parameters can still ask for minutes of work (64 rotation hypotheses and 64
     # restarts of a 28 KB request took 82 s): past this a request ends and frees its slot.

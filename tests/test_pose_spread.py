@@ -158,3 +158,29 @@ def test_the_spread_travels_through_grpc_and_the_mapper_checkpoint(spread):
     assert _result_from(meta, result.vertices_world, result.faces).pose_spread == spread
     meta.pop("pose_spread")  # a checkpoint written before the spread existed
     assert _result_from(meta, result.vertices_world, result.faces).pose_spread is None
+
+
+@pytest.mark.numeric
+def test_a_request_out_of_budget_for_the_spread_keeps_its_fit(prior, monkeypatch):
+    import fruitmap.completer.pipeline as pipeline
+    from fruitmap.errors import ResourceExhaustedError
+
+    plain = pipeline.complete(
+        sphere_input(restart_below_coverage=0.0, spread_below_coverage=0.0), prior
+    )
+    meshed = []
+    mesh = pipeline._mesh
+    monkeypatch.setattr(pipeline, "_mesh", lambda *a: meshed.append(1) or mesh(*a))
+
+    def stop_check():  # the worker's budget runs out once the fit is meshed
+        if meshed:
+            raise ResourceExhaustedError("budget", reason="WORK_BUDGET_EXCEEDED")
+
+    inp = sphere_input(restart_below_coverage=0.0, spread_below_coverage=1.0)
+    result = pipeline.complete(inp, prior, stop_check=stop_check)
+    assert result.pose_spread is None and "pose spread not measured" in result.status_message
+    np.testing.assert_array_equal(result.T_world_object, plain.T_world_object)
+    # Out of budget before the answer is fitted, the request still fails.
+    meshed.append(1)
+    with pytest.raises(ResourceExhaustedError):
+        pipeline.complete(inp, prior, stop_check=stop_check)

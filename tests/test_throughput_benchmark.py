@@ -86,7 +86,7 @@ def test_the_json_and_the_table_have_a_row_per_configuration_and_load(tiny):
     assert rows[0]["burner_iterations_per_s"] is None and rows[1]["burner_iterations_per_s"] > 0
     assert all(row["completed"] == 2 and row["completions_per_s"] > 0 for row in rows)
     table = markdown_path.read_text()
-    assert "| workers | slots | threads | load | completions/s |" in table
+    assert "| workers | slots | threads | load | completions/s (range) |" in table
     assert [
         line.split("|")[4].strip() for line in table.splitlines() if line.startswith("| 1 ")
     ] == [

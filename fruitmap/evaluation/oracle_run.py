@@ -12,6 +12,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
+from fruitmap.completer.pose_spread import pose_spread_json
 from fruitmap.completer.types import CompletionInput
 from fruitmap.errors import FruitmapError
 from fruitmap.evaluation.oracle_observations import fruit_views, gather_points
@@ -59,6 +60,7 @@ def run_oracle(dataset: str | Path, out_dir: str | Path, completer) -> dict:
                     "observed_fraction": result.observed_fraction,
                     "contradicted_fraction": result.contradicted_fraction,
                     "size": size_json(result.size),
+                    "pose_spread": pose_spread_json(result.pose_spread),
                 },
             )
         )

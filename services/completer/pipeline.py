@@ -46,7 +46,7 @@ from fruitmap.completer.types import (
 )
 from fruitmap.completer.view_agreement import contradicted_fraction
 from fruitmap.completer.view_consistency import contradicted_points
-from fruitmap.errors import FittingError
+from fruitmap.errors import FittingError, ResourceExhaustedError
 from fruitmap.geometry import sim3
 from fruitmap.geometry.fruit_size import FruitSize, equatorial_diameter, fruit_size
 from fruitmap.priors.prior import definition_of
@@ -244,14 +244,19 @@ def _complete(
     with timer.step("size"):
         size = _size(fruit, fit, mesh, restarts, stop_check)
     spread = pose_spread(restarts, fruit.params.max_axis_spread_deg)
-    status, message = _status(
-        fit, fruit, contradicted, initial.points_contradicted, refit_note + restart_note
-    )
+    spread_note = ""
     if spread is not None and not spread.axis_determined:
-        message += (
+        spread_note = (
             f"; axis undetermined: {spread.fits} fits from different rotations explain the data "
             f"about equally well with axes up to {spread.axis_spread_deg:.0f} deg apart"
         )
+    status, message = _status(
+        fit,
+        fruit,
+        contradicted,
+        initial.points_contradicted,
+        refit_note + restart_note + spread_note,
+    )
     result = _result(inp, fit, mesh, status, message, timer, contradicted, initial, size)
     return replace(result, pose_spread=spread)
 
@@ -530,10 +535,18 @@ def _restart(
     starts = _rotation_starts(
         guess, fruit.prior, params.restart_rotations, params.hypothesis_tilt_deg
     )
+    if not restart:
+        # Only measuring: a request whose answer is already fitted is not failed for it.
+        try:
+            candidates = [fit] + [solver.fit(state) for state in starts]
+        except ResourceExhaustedError as error:
+            if error.reason != "WORK_BUDGET_EXCEEDED":
+                raise
+            return fit, mesh, "; pose spread not measured: the work budget ran out", None
+        first_diameter_m = equatorial_diameter(mesh.vertices_world, fit.state.T_world_object)
+        return fit, mesh, "", RestartFits(candidates, 0, {0: first_diameter_m})
     candidates = [fit] + [solver.fit(state) for state in starts]
     first_diameter_m = equatorial_diameter(mesh.vertices_world, fit.state.T_world_object)
-    if not restart:
-        return fit, mesh, "", RestartFits(candidates, 0, {0: first_diameter_m})
     kept = _lowest_cost_plausible(candidates, fruit.bounds)
     note = (
         f"; observed fraction {mesh.observed_fraction:.2f} < {threshold:g}: refitted "
@@ -589,7 +602,12 @@ def _size(
         vertices_world = sim3.act(state.T_world_object, np.asarray(coarse.vertices))
         return equatorial_diameter(vertices_world, state.T_world_object)
 
-    spread = diameter_range(restarts, fruit.bounds, coarse_diameter_m)
+    try:
+        spread = diameter_range(restarts, fruit.bounds, coarse_diameter_m)
+    except ResourceExhaustedError as error:  # the fit is done: report it without a range
+        if error.reason != "WORK_BUDGET_EXCEEDED":
+            raise
+        spread = None
     density = fruit.definition.density_kg_m3
     return fruit_size(
         mesh.vertices_world,

@@ -31,9 +31,9 @@ class CompleterServicer(completer_pb2_grpc.CompleterServiceServicer):
         self,
         prior_store,
         *,
-        max_concurrent: int = 2,
+        max_concurrent: int = 1,
         device: str = "cpu",
-        torch_threads: int = 2,
+        torch_threads: int = 1,
         max_request_s: float | None = None,
         metrics: CompleterMetrics | None = None,
     ):
@@ -178,7 +178,8 @@ def stop_check_for(context, budget_s: float | None = None) -> Callable[[], None]
             # No RetryInfo: the same request would exceed the budget again.
             raise ResourceExhaustedError(
                 f"the completion used the worker's work budget of {budget_s:g} s; ask for "
-                "less work (rotation_hypotheses, restart_rotations, max_iterations) or "
+                "less work (rotation_hypotheses, restart_rotations, max_iterations, "
+                "spread_below_coverage) or "
                 "use a worker with a larger --max-request-s",
                 reason="WORK_BUDGET_EXCEEDED",
                 metadata={"max_request_s": f"{budget_s:g}"},

@@ -360,7 +360,7 @@ def _pose_spread_cells(spread: dict | None) -> list[str]:
     """The POSE_SPREAD_COLUMNS cells of a fruits.json `pose_spread` object (None: empty)."""
     if spread is None:
         return ["", ""]
-    return [f"{spread['axis_spread_deg']:.3g}", "true" if spread["axis_determined"] else "false"]
+    return [f"{spread['axis_spread_deg']:.9g}", "true" if spread["axis_determined"] else "false"]
 
 
 def _export(session, export_format) -> tuple[bytes, str]:
