@@ -184,3 +184,25 @@ def test_a_request_out_of_budget_for_the_spread_keeps_its_fit(prior, monkeypatch
     meshed.append(1)
     with pytest.raises(ResourceExhaustedError):
         pipeline.complete(inp, prior, stop_check=stop_check)
+
+
+def _completed_submap(spread: PoseSpread | None):
+    from fruitmap.mapper.map.fruit_submap import FruitStatus
+
+    return SimpleNamespace(
+        fruit_id=7, species="strawberry", status=FruitStatus.COMPLETED, status_message="",
+        sightings=4, result=_result(spread),
+    )  # fmt: skip
+
+
+def test_the_mapper_inventory_carries_the_spread():
+    from fruitmap.mapper.servicer import _pose_spread_cells, fruit_to_proto
+
+    message = fruit_to_proto("robot-1", _completed_submap(SPREAD), include_mesh=False)
+    back = pose_spread_from_proto(message.pose_spread)
+    assert (back.fits, back.axis_determined) == (3, False) and message.HasField("size")
+    alone = fruit_to_proto("robot-1", _completed_submap(None), include_mesh=False)
+    assert not alone.HasField("pose_spread")
+    # The CSV export's columns axis_spread_deg, axis_determined (empty with one fit).
+    assert _pose_spread_cells(SPREAD.to_json()) == ["61", "false"]
+    assert _pose_spread_cells(None) == ["", ""]
