@@ -535,18 +535,16 @@ def _restart(
     starts = _rotation_starts(
         guess, fruit.prior, params.restart_rotations, params.hypothesis_tilt_deg
     )
-    if not restart:
+    try:
+        candidates = [fit] + [solver.fit(state) for state in starts]
+    except ResourceExhaustedError as error:
         # Only measuring: a request whose answer is already fitted is not failed for it.
-        try:
-            candidates = [fit] + [solver.fit(state) for state in starts]
-        except ResourceExhaustedError as error:
-            if error.reason != "WORK_BUDGET_EXCEEDED":
-                raise
-            return fit, mesh, "; pose spread not measured: the work budget ran out", None
-        first_diameter_m = equatorial_diameter(mesh.vertices_world, fit.state.T_world_object)
-        return fit, mesh, "", RestartFits(candidates, 0, {0: first_diameter_m})
-    candidates = [fit] + [solver.fit(state) for state in starts]
+        if restart or not _out_of_budget(error):
+            raise
+        return fit, mesh, "; pose spread not measured: the work budget ran out", None
     first_diameter_m = equatorial_diameter(mesh.vertices_world, fit.state.T_world_object)
+    if not restart:
+        return fit, mesh, "", RestartFits(candidates, 0, {0: first_diameter_m})
     kept = _lowest_cost_plausible(candidates, fruit.bounds)
     note = (
         f"; observed fraction {mesh.observed_fraction:.2f} < {threshold:g}: refitted "
@@ -564,6 +562,11 @@ def _restart(
         kept_mesh.vertices_world, kept_fit.state.T_world_object
     )
     return kept_fit, kept_mesh, note, restarts
+
+
+def _out_of_budget(error: ResourceExhaustedError) -> bool:
+    """The worker's work budget ran out (servicer.py), not some other exhaustion."""
+    return error.reason == "WORK_BUDGET_EXCEEDED"
 
 
 def _lowest_cost_plausible(fits: list, bounds: plausibility.PlausibilityBounds) -> int:
@@ -605,7 +608,7 @@ def _size(
     try:
         spread = diameter_range(restarts, fruit.bounds, coarse_diameter_m)
     except ResourceExhaustedError as error:  # the fit is done: report it without a range
-        if error.reason != "WORK_BUDGET_EXCEEDED":
+        if not _out_of_budget(error):
             raise
         spread = None
     density = fruit.definition.density_kg_m3
