@@ -1,4 +1,5 @@
-"""Coarse-to-fine meshing gives exactly the dense grid's marching-cubes mesh, in less time."""
+"""Coarse-to-fine meshing gives the dense grid's marching-cubes mesh (to float32 rounding), in
+less time."""
 
 from __future__ import annotations
 
@@ -31,8 +32,10 @@ def test_same_mesh_as_the_dense_grid(species: str, fine: bool) -> None:
             resolution_m=resolution,
         )
         assert len(sparse.vertices) == len(dense.vertices) > 100
+        # Marching cubes returns float32 vertices in its grid's frame; the sparse path's grid is
+        # the box around the surface, so they round differently (~1e-8 m).
         np.testing.assert_allclose(
-            np.sort(sparse.vertices, axis=0), np.sort(dense.vertices, axis=0), atol=1e-9
+            np.sort(sparse.vertices, axis=0), np.sort(dense.vertices, axis=0), atol=5e-8
         )
         assert sparse.is_watertight and sparse.volume > 0
 
@@ -74,3 +77,24 @@ def test_nodes_on_the_surface_still_give_a_watertight_float32_world_mesh() -> No
     world = (np.asarray(mesh.vertices) + np.array([0.7, -0.3, 1.1])).astype(np.float32)
     stored = trimesh.Trimesh(vertices=world, faces=mesh.faces, process=True)
     assert stored.is_watertight and stored.volume > 0
+
+
+def test_the_distance_test_drops_ring_cells_without_changing_the_mesh(monkeypatch) -> None:
+    """Ring cells with a corner farther from the surface than the cell's diagonal are not
+    refined: fewer decoder queries, the same mesh as with every ring cell refined."""
+    from fruitmap.completer import meshing
+    from fruitmap.completer.decoder_work import counting
+
+    prior = load_prior("sweet_pepper")
+    latent = prior.training_latents[3]
+    kwargs = dict(radius_m=prior.radius_bound_m, clamp_m=prior.clamp_distance_m, resolution_m=0.002)
+    with counting() as pruned_work:
+        pruned = mesh_from_sdf(prior.decoder, latent, **kwargs)
+    monkeypatch.setattr(meshing, "LIPSCHITZ_FACTOR", np.inf)
+    with counting() as full_work:
+        full = mesh_from_sdf(prior.decoder, latent, **kwargs)
+    assert pruned_work.forward_points < 0.9 * full_work.forward_points
+    assert len(pruned.vertices) == len(full.vertices)
+    np.testing.assert_allclose(
+        np.sort(pruned.vertices, axis=0), np.sort(full.vertices, axis=0), atol=1e-9
+    )

@@ -51,9 +51,10 @@ def mesh_from_latent(prior: ShapePrior, latent, resolution_m: float) -> trimesh.
 
 
 def surface_mesh(
-    values: np.ndarray, origin_m: float, resolution_m: float, clamp_m: float
+    values: np.ndarray, origin_m: float | np.ndarray, resolution_m: float, clamp_m: float
 ) -> trimesh.Trimesh:
-    """Marching cubes of an SDF grid (G,G,G) whose node (0,0,0) is at (origin_m,)*3, object frame.
+    """Marching cubes of an SDF grid (Gx,Gy,Gz) whose node (0,0,0) is at origin_m (a scalar for
+    all three axes, or one per axis), object frame.
 
     The grid is padded by one layer of "outside" so a shape that touches the bound stays closed.
     Values within 1e-3 of a grid step of zero are pushed to +-1e-3 step first: a node exactly

@@ -3,13 +3,17 @@
 A dense grid at 2 mm over +-8 cm is 81^3 = 531k decoder queries; most are far from the surface.
 So the grid is decoded coarse to fine: first every `coarse_factor`-th node (a power of two), then,
 halving the step each time, only inside the cells whose corners change sign plus `dilation_cells`
-rings of neighbours. (A distance bound cannot prune more here: the priors' SDF is only a few mm
-deep inside the fruit.) Nodes of the other cells keep the sign of their cell's origin, so they add
-no crossing. A surface part that no node of a level straddles and that lies more than a ring away
-from a straddled cell of that level (a separate blob thinner than the level's step) would be
-missed; the tests compare with the dense grid. Halving level by level keeps the finest band a
-few fine cells thick (mean pepper at 2 mm: 58k decoded nodes against about 95k with a single
-coarse level).
+rings of neighbours. A ring cell is refined only where its corners' SDF values allow a zero inside
+it: the SDF changes at most by the distance (with the tracer's safety factor, rendering.py), so a
+cell with a corner whose |SDF| exceeds LIPSCHITZ_FACTOR x the cell's diagonal holds no surface.
+This drops the ring's cells on the free side; inside the fruit the priors' SDF is only a few mm
+deep, so the inner ring stays. Nodes of the other cells keep the sign of their cell's origin, so
+they add no crossing. A surface part that no node of a level straddles and that lies more than a
+ring away from a straddled cell of that level (a separate blob thinner than the level's step)
+would be missed; the tests compare with the dense grid. Halving level by level keeps the finest
+band a few fine cells thick (mean pepper at 2 mm: 45k decoded nodes; 56k without the distance
+test, about 95k with a single coarse level). Below the coarse level all bookkeeping and the
+marching cubes run on the box around the surface only (decision 029).
 """
 
 from __future__ import annotations
@@ -37,15 +41,32 @@ def _straddled_cells(lattice: np.ndarray) -> np.ndarray:
     return (corner_min <= 0.0) & (corner_max >= 0.0)
 
 
+def _corner_max_abs(lattice: np.ndarray) -> np.ndarray:
+    """Largest |value| over each cell's 8 corners: (m,m,m) nodes -> (m-1,)*3 cells."""
+    largest = np.abs(lattice)
+    for a in range(3):
+        high = [slice(None)] * 3
+        high[a] = slice(1, None)
+        low = [slice(None)] * 3
+        low[a] = slice(None, -1)
+        largest = np.maximum(largest[tuple(low)], largest[tuple(high)])
+    return largest
+
+
+# A cell may hold the zero level only if every corner's |SDF| is within this factor of the
+# cell's diagonal: 1 / 0.9, the ray tracer's bound on how fast the learned SDF changes.
+LIPSCHITZ_FACTOR = 1.0 / 0.9
+
+
 def _nodes_of_cells(cells: np.ndarray) -> np.ndarray:
-    """Nodes of the twice-finer lattice (2m-1,)*3 that lie in (or on) the marked cells (m-1,)*3."""
-    m = cells.shape[0] + 1
-    nodes = np.zeros((2 * m - 1,) * 3, dtype=bool)
-    size = 2 * (m - 1)
+    """Nodes of the twice-finer lattice (2m-1 per axis) that lie in (or on) the marked cells
+    (m-1 per axis)."""
+    size = tuple(2 * c for c in cells.shape)
+    nodes = np.zeros(tuple(s + 1 for s in size), dtype=bool)
     for di in range(3):
         for dj in range(3):
             for dk in range(3):
-                nodes[di : di + size : 2, dj : dj + size : 2, dk : dk + size : 2] |= cells
+                nodes[di : di + size[0] : 2, dj : dj + size[1] : 2, dk : dk + size[2] : 2] |= cells
     return nodes
 
 
@@ -82,6 +103,29 @@ def check_resolution(radius_m: float, resolution_m: float, coarse_factor: int = 
     _grid(radius_m, resolution_m, coarse_factor)
 
 
+def _cells_to_refine(level: np.ndarray, dilation_cells: int, diagonal_m: float) -> np.ndarray:
+    """Cells of a node lattice to decode finer: those whose corners change sign, and those of
+    their rings whose corners allow a zero inside (thin features next to the surface, such as a
+    stem cavity, that the nodes straddle without a sign change)."""
+    from scipy.ndimage import binary_dilation
+
+    refine = _straddled_cells(level)
+    if dilation_cells > 0:
+        ring = binary_dilation(refine, iterations=dilation_cells) & ~refine
+        refine |= ring & (_corner_max_abs(level) <= LIPSCHITZ_FACTOR * diagonal_m)
+    return refine
+
+
+def _surface_box(refine: np.ndarray, step: int, count: int) -> tuple[np.ndarray, np.ndarray]:
+    """(first, last) node index per axis of the box around the cells to refine (at `step`
+    nodes a cell), widened by one cell and clipped to the grid: the surface lies inside it, and
+    every node outside it is outside the shape."""
+    cells = np.argwhere(refine)
+    first = np.maximum((cells.min(axis=0) - 1) * step, 0)
+    last = np.minimum((cells.max(axis=0) + 2) * step, count - 1)
+    return first, last
+
+
 def mesh_from_sdf(
     decoder,
     latent: np.ndarray,
@@ -92,16 +136,16 @@ def mesh_from_sdf(
     coarse_factor: int = 4,
     dilation_cells: int = 1,
 ) -> trimesh.Trimesh:
-    """Zero level set of the decoder's SDF for `latent` on a grid over +-radius_m (object frame)."""
-    from scipy.ndimage import binary_dilation
+    """Zero level set of the decoder's SDF for `latent` on a grid over +-radius_m (object frame).
 
+    After the coarse level every step works in the box around the surface only (the cells the
+    coarse level refines, one cell wider); the nodes outside it are outside the shape and add
+    no crossing, so marching cubes on the box gives the mesh of the whole grid."""
     f, count = _grid(radius_m, resolution_m, coarse_factor)
     axis = -radius_m + resolution_m * np.arange(count)
     sdf = BoundSdf(decoder, latent)
-    values = np.full((count,) * 3, np.nan)
-    coarse = values[::f, ::f, ::f]  # a view: writing it fills `values`
     nodes = np.stack(np.meshgrid(axis[::f], axis[::f], axis[::f], indexing="ij"), -1)
-    coarse[...] = sdf.values(nodes.reshape(-1, 3)).reshape(coarse.shape)
+    coarse = sdf.values(nodes.reshape(-1, 3)).reshape(nodes.shape[:3])
     if f > 1 and not _straddled_cells(coarse).any():
         # No coarse node inside: the shape may be smaller than a coarse cell. Decode densely.
         return mesh_from_sdf(
@@ -112,22 +156,25 @@ def mesh_from_sdf(
             resolution_m=resolution_m,
             coarse_factor=1,
         )
+    if f == 1:
+        return surface_mesh(coarse, axis[0], resolution_m, clamp_m)
+    refine = _cells_to_refine(coarse, dilation_cells, math.sqrt(3.0) * f * resolution_m)
+    first, last = _surface_box(refine, f, count)
+    values = np.full(tuple(last - first + 1), np.nan)  # the box's nodes; first is a multiple of f
+    c0, c1 = first // f, last // f + 1
+    values[::f, ::f, ::f] = coarse[c0[0] : c1[0], c0[1] : c1[1], c0[2] : c1[2]]
     step = f
     while step > 1:
         half = step // 2
-        # Cells whose corners change sign, and their neighbours (thin features next to the
-        # surface, such as a stem cavity, that the nodes straddle without a sign change).
-        refine = _straddled_cells(values[::step, ::step, ::step])
-        if dilation_cells > 0:
-            refine = binary_dilation(refine, iterations=dilation_cells)
+        level = values[::step, ::step, ::step]
+        refine = _cells_to_refine(level, dilation_cells, math.sqrt(3.0) * step * resolution_m)
         finer = values[::half, ::half, ::half]  # a view
         need = _nodes_of_cells(refine) & np.isnan(finer)
         if need.any():
-            finer[need] = sdf.values(axis[np.argwhere(need) * half])
+            finer[need] = sdf.values(axis[first + np.argwhere(need) * half])
         # The rest of this level's nodes take the sign of their cell's origin (clamp distance).
         unknown = np.isnan(finer)
-        origin = (np.arange(finer.shape[0]) // 2) * 2
-        origin_values = finer[np.ix_(origin, origin, origin)]
+        origin_values = finer[np.ix_(*[(np.arange(n) // 2) * 2 for n in finer.shape])]
         finer[unknown] = np.sign(origin_values[unknown]) * clamp_m
         step = half
-    return surface_mesh(values, axis[0], resolution_m, clamp_m)
+    return surface_mesh(values, axis[first], resolution_m, clamp_m)
