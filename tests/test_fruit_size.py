@@ -216,3 +216,25 @@ def test_a_checkpoint_keeps_the_size_and_an_older_one_is_measured_again():
     assert _result_from(meta, vertices, faces).size == size
     del meta["size"]  # a checkpoint written before sizes existed
     assert _result_from(meta, vertices, faces).size == fruit_size(vertices, faces, np.eye(4))
+
+
+def test_closedness_and_volume_agree_with_trimesh_on_closed_open_and_nonmanifold_meshes():
+    import trimesh
+
+    from fruitmap.geometry.fruit_size import is_closed, signed_volume
+
+    sphere = trimesh.creation.icosphere(subdivisions=3, radius=0.04)
+    box = trimesh.creation.box((0.03, 0.04, 0.05))
+    meshes = [sphere, box, trimesh.creation.capsule(0.05, 0.02)]
+    meshes.append(trimesh.Trimesh(sphere.vertices, sphere.faces[1:], process=False))  # a hole
+    meshes.append(  # one face twice: its edges belong to three or four faces
+        trimesh.Trimesh(sphere.vertices, np.vstack([sphere.faces, sphere.faces[:1]]), process=False)
+    )
+    for mesh in meshes:
+        mesh.apply_translation([0.7, -0.3, 1.1])  # far from the origin, as world meshes are
+        assert is_closed(mesh.faces) == mesh.is_watertight
+        if mesh.is_watertight:
+            assert signed_volume(mesh.vertices, mesh.faces) == pytest.approx(mesh.volume, rel=1e-9)
+    flipped = np.asarray(box.faces)[:, ::-1]
+    assert signed_volume(box.vertices, flipped) == pytest.approx(-0.03 * 0.04 * 0.05, rel=1e-9)
+    assert not is_closed(np.zeros((0, 3), dtype=int))

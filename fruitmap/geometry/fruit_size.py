@@ -116,18 +116,40 @@ def _max_pairwise_distance(points: np.ndarray) -> float:
     return float(np.sqrt(best))
 
 
+def is_closed(faces: np.ndarray) -> bool:
+    """Whether every edge of the triangles (F, 3) is shared by exactly two of them (trimesh's
+    `is_watertight`, computed here without building a Trimesh and its caches)."""
+    faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    if len(faces) == 0:
+        return False
+    edges = np.sort(faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
+    keys = edges[:, 0] * (int(faces.max()) + 1) + edges[:, 1]
+    _, counts = np.unique(keys, return_counts=True)
+    return bool(np.all(counts == 2))
+
+
+def signed_volume(vertices: np.ndarray, faces: np.ndarray) -> float:
+    """Signed volume of a closed mesh by the divergence theorem: the sum over the triangles of
+    v0 . (v1 x v2) / 6 (positive for outward faces)."""
+    triangles = np.asarray(vertices, dtype=np.float64)[np.asarray(faces).reshape(-1, 3)]
+    # Relative to one vertex: the sum does not depend on the origin, the rounding does.
+    triangles = triangles - triangles[0, 0]
+    cross = np.cross(triangles[:, 1], triangles[:, 2])
+    return float(np.einsum("ij,ij->", triangles[:, 0], cross) / 6.0)
+
+
 def enclosed_volume(vertices: np.ndarray, faces: np.ndarray) -> tuple[float, bool]:
     """(volume m^3, watertight) of a mesh: the enclosed volume of a closed mesh, else the
     convex hull's (an upper bound: an open mesh encloses nothing)."""
     import trimesh
 
-    mesh = trimesh.Trimesh(vertices, faces, process=False)
-    if len(mesh.faces) and mesh.is_watertight:
-        return abs(float(mesh.volume)), True
+    faces = np.asarray(faces).reshape(-1, 3)
+    if len(faces) and is_closed(faces):
+        return abs(signed_volume(vertices, faces)), True
     if len(vertices) < 4:
         return 0.0, False
     try:
-        return float(mesh.convex_hull.volume), False
+        return float(trimesh.Trimesh(vertices, faces, process=False).convex_hull.volume), False
     except Exception:  # a flat vertex set has no hull (qhull refuses it): no volume
         return 0.0, False
 
