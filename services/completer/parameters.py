@@ -58,7 +58,9 @@ class CompletionParams(BaseModel):
         le=100_000,
         description="G_b, pixels per view around the mask (paper 300; decision 011)",
     )
-    ray_samples: int = Field(20, ge=2, le=512, description="N, samples per ray (paper 30)")
+    ray_samples: int = Field(
+        16, ge=2, le=512, description="N, samples per ray (paper 30; decision 030)"
+    )
     occlusion_threshold_m: float = Field(
         0.03, gt=0.0, le=1.0, description="d_o: a background pixel this far in front is dropped"
     )
