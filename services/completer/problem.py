@@ -29,6 +29,7 @@ class Linearisation:
     terms: list[TermRows]
     decoded_points: int = 0
     token: int = 0
+    bound: BoundSdf | None = None  # the decoder bound to state.latent, reused by linearise
 
     def stacked(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(residuals, jacobian, weights, huber thresholds, valid) over all terms."""
@@ -81,7 +82,9 @@ class CompletionProblem:
             terms.extend(block.evaluate_values(state, sdf_values))
         self.decoded_values += counter[0]
         self._token += 1
-        return Linearisation(state, terms, decoded_points=counter[0], token=self._token)
+        return Linearisation(
+            state, terms, decoded_points=counter[0], token=self._token, bound=bound
+        )
 
     def linearise(self, lin: Linearisation) -> Linearisation:
         """Add the Jacobians to the rows of the most recent `evaluate`."""
@@ -89,7 +92,9 @@ class CompletionProblem:
             raise RuntimeError("linearise() needs the most recent evaluation of the problem")
         queries = [block.jacobian_points() for block in self.blocks]
         counts = [len(q) for q in queries]
-        samples = BoundSdf(self.decoder, lin.state.latent).samples(np.concatenate(queries))
+        # Binding folds the latent into the layers' biases: once per state is enough.
+        bound = lin.bound or BoundSdf(self.decoder, lin.state.latent)
+        samples = bound.samples(np.concatenate(queries))
         self.decoded_jacobians += len(samples.sdf)
         jacobians: list[np.ndarray] = []
         start = 0
