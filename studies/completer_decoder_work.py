@@ -1,11 +1,12 @@
-"""Settings against accuracy and decoder work on every set: ray samples, pixels, hypothesis ranking.
+"""Settings against accuracy and decoder work on every set: ray samples, pixels, points.
 
 Usage: .venv/bin/python studies/completer_decoder_work.py --species sweet_pepper
        [--settings 'default;seed1;...'] [--sets s0,hard] [--count 20] [--threads 1]
        [--fruit-meshes DIR [--mesh-scale S]]   # adds the set 'scans': 21 cases of those meshes
 
 Supports decisions 030 (docs/decisions/030-sixteen-ray-samples.md) and 031
-(docs/decisions/031-hypotheses-ranked-by-the-full-loss.md). Completes the cases
+(docs/decisions/031-hypotheses-ranked-by-the-full-loss-not-adopted.md, run at commit 7546840,
+which had that option). Completes the cases
 of `fruitmap bench completer` (wire-format input, as the benchmark completes them) on the three
 standard sets (first case 0, 1000, 2000) and the hard set, with each setting's overrides on top
 of the species' defaults, and prints one markdown row per (setting, set): median decoder points
@@ -33,8 +34,6 @@ SETTINGS = {
     "samples 16": {"ray_samples": 16},
     "samples 14": {"ray_samples": 14},
     "samples 16, seed1": {"ray_samples": 16, "seed": 1},
-    "full-cost ranking": {"hypothesis_full_cost": True},
-    "full-cost ranking, seed1": {"hypothesis_full_cost": True, "seed": 1},
 }
 SETS = {"s0": (0, "standard"), "s1000": (1000, "standard"), "s2000": (2000, "standard")}
 SETS["hard"] = (0, "hard")

@@ -95,12 +95,6 @@ def _cost(linearisation: Any, valid: np.ndarray, robust: bool) -> tuple[float, d
     return sum(per_term.values()), per_term
 
 
-def full_cost(linearisation: Any, robust: bool = True) -> float:
-    """The cost of every valid row of an evaluation (robust: with the Huber function)."""
-    valid = np.concatenate([term.valid for term in linearisation.terms])
-    return _cost(linearisation, valid, robust)[0]
-
-
 def solve(
     problem: LmProblem,
     initial_state: Any,

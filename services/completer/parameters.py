@@ -106,11 +106,6 @@ class CompletionParams(BaseModel):
     hypothesis_tilt_deg: float = Field(
         30.0, ge=0.0, le=180.0, description="tilt of the tilted hypotheses and restarts"
     )
-    hypothesis_full_cost: bool = Field(
-        False,
-        description="rank the hypotheses' short fits by the full loss (rendering terms "
-        "included) instead of their points-only cost",
-    )
     background_padding_px: int = Field(
         20, ge=0, le=10_000, description="padding of the mask box where G_b pixels are drawn"
     )

@@ -201,17 +201,6 @@ class _Solver:
     def fit(self, state: FitState) -> lm.LmResult:
         return lm.solve(self.problem, state, self.settings, self.stop_check)
 
-    def place_samples(self, state: FitState) -> None:
-        """Place the rays' samples around `state`'s centre (kept while it stays near)."""
-        for block in self.problem.blocks:
-            if isinstance(block, RenderBlock):
-                block.set_sampling(state)
-
-    def cost_at(self, state: FitState) -> float:
-        """The full robust cost at `state`, its samples placed around it."""
-        self.place_samples(state)
-        return lm.full_cost(self.problem.evaluate(state))
-
 
 def _cropped(inp: CompletionInput, params: CompletionParams) -> CompletionInput:
     """`inp` with every view cropped to its padded mask box (fruitmap.view_crops)."""
@@ -234,8 +223,9 @@ def _complete(
         # final check of the mesh against the views looks as far as the mesh reaches.
         given_views = inp.views
         inp = _cropped(inp, fruit.params)
-        initial, solver = _initialise(inp, fruit, start, stop_check)
+        initial = _initialise(inp, fruit, start, stop_check)
     with timer.step("fit"):
+        solver = _joint_solver(inp, fruit, initial, stop_check)
         fit, refit_note = _fit(solver, initial, fruit.bounds)
     with timer.step("mesh"):
         if stop_check is not None:
@@ -320,9 +310,8 @@ def _decoder_on(prior, device: str):
     return decoder
 
 
-def _initialise(inp: CompletionInput, fruit: _Fruit, start, stop_check) -> tuple[_Start, _Solver]:
-    """The cleaned points, the box-based guess, the rotation the joint fit starts from, and
-    the joint problem with its ray samples placed around that start."""
+def _initialise(inp: CompletionInput, fruit: _Fruit, start, stop_check) -> _Start:
+    """The cleaned points, the box-based guess and the rotation the joint fit starts from."""
     params = fruit.params
     check_resolution(fruit.prior.radius_bound_m, params.mesh_resolution_m)  # before the fit
     uses_views = bool(inp.views) and (params.use_depth_term or params.use_mask_term)
@@ -334,14 +323,11 @@ def _initialise(inp: CompletionInput, fruit: _Fruit, start, stop_check) -> tuple
     guess, points_contradicted = _initial_guess(inp, fruit.prior, params, fruit.bounds, fruit.rng)
     points = _surface_points(guess.points_world, params.surface_points, fruit.rng)
     admissible = _admissible_region(fruit.decoder, guess, fruit.prior, fruit.bounds)
-    solver = _joint_solver(inp, fruit, points, admissible, stop_check)
     if start is None:
-        ranking = solver if params.hypothesis_full_cost else None
-        state = _best_hypothesis(fruit, guess, points, admissible, stop_check, ranking)
+        state = _best_hypothesis(fruit, guess, points, admissible, stop_check)
     else:
         state = FitState.at(start, guess.latent.copy())
-    solver.place_samples(state)
-    return _Start(guess, points, points_contradicted, admissible, state), solver
+    return _Start(guess, points, points_contradicted, admissible, state)
 
 
 def _initial_guess(inp: CompletionInput, prior, params: CompletionParams, bounds, rng):
@@ -411,12 +397,9 @@ def _rotation_starts(guess: InitialGuess, prior, count: int, tilt_deg: float) ->
     return [_box_start(guess, prior, R) for R in rotations]
 
 
-def _best_hypothesis(
-    fruit: _Fruit, guess, points, admissible, stop_check, ranking: _Solver | None = None
-) -> FitState:
+def _best_hypothesis(fruit: _Fruit, guess, points, admissible, stop_check) -> FitState:
     """Fit each rotation hypothesis for a few points-only iterations; start from the rotation
-    of the lowest-cost one: by the points-only cost, or with `ranking` by the joint problem's
-    full cost at each short fit's end."""
+    of the lowest-cost one."""
     params, prior = fruit.params, fruit.prior
     start = FitState.at(guess.T_world_object, guess.latent.copy())
     count = params.rotation_hypotheses
@@ -433,9 +416,8 @@ def _best_hypothesis(
     best, best_cost = start, np.inf
     for state in _rotation_starts(guess, prior, count, params.hypothesis_tilt_deg):
         result = lm.solve(problem, state, settings, stop_check)
-        cost = result.cost if ranking is None else ranking.cost_at(result.state)
-        if cost < best_cost:
-            best, best_cost = result.state, cost
+        if result.cost < best_cost:
+            best, best_cost = result.state, result.cost
     # Only the rotation is taken from the short fit; centre, scale and latent restart from the
     # box-based guess so that the full fit starts from the same place for every hypothesis.
     _, R_best, _ = sim3.split(best.T_world_object)
@@ -454,17 +436,14 @@ def _points_only_blocks(points: np.ndarray, params: CompletionParams, latent_siz
 # ---------------------------------------------------------------- fit
 
 
-def _joint_solver(
-    inp: CompletionInput, fruit: _Fruit, surface_points, admissible, stop_check
-) -> _Solver:
-    """The residual blocks of the paper's loss (surface, depth and mask rendering, latent);
-    the ray samples are placed by `_Solver.place_samples`."""
+def _joint_solver(inp: CompletionInput, fruit: _Fruit, initial: _Start, stop_check) -> _Solver:
+    """The residual blocks of the paper's loss (surface, depth and mask rendering, latent)."""
     params, prior = fruit.params, fruit.prior
     blocks: list = []
     if params.use_surface_term:
         blocks.append(
             SurfaceBlock(
-                surface_points,
+                initial.surface_points,
                 weight=params.surface_weight,
                 huber_m=params.surface_huber_m,
             )
@@ -494,6 +473,7 @@ def _joint_solver(
                     prior.radius_bound_m, DECODE_RADIUS_FACTOR * mean_shape_extent(prior).radius_m
                 ),
             )
+            render_block.set_sampling(initial.state)
             blocks.append(render_block)
     if params.use_latent_term:
         blocks.append(LatentBlock(prior.latent_size, weight=params.latent_weight))
@@ -503,7 +483,7 @@ def _joint_solver(
         huber_start_iteration=params.huber_start_iteration,
         relative_decrease_tolerance=params.relative_decrease_tolerance,
     )
-    problem = CompletionProblem(fruit.decoder, blocks, admissible=admissible)
+    problem = CompletionProblem(fruit.decoder, blocks, admissible=initial.admissible)
     return _Solver(problem, settings, stop_check)
 
 
