@@ -28,29 +28,25 @@ from fruitmap.errors import InvalidArgumentError
 from fruitmap.priors.meshing import surface_mesh
 
 
-def _straddled_cells(lattice: np.ndarray) -> np.ndarray:
-    """Cells of a node lattice (m,m,m) -> (m-1,)*3 whose 8 corners include both signs (or 0)."""
-    corner_min, corner_max = lattice.copy(), lattice.copy()
+def _over_corners(lattice: np.ndarray, reduce) -> np.ndarray:
+    """`reduce` (np.minimum, np.maximum) over each cell's 8 corners: (m,m,m) -> (m-1,)*3."""
     for a in range(3):
         high = [slice(None)] * 3
         high[a] = slice(1, None)
         low = [slice(None)] * 3
         low[a] = slice(None, -1)
-        corner_min = np.minimum(corner_min[tuple(low)], corner_min[tuple(high)])
-        corner_max = np.maximum(corner_max[tuple(low)], corner_max[tuple(high)])
-    return (corner_min <= 0.0) & (corner_max >= 0.0)
+        lattice = reduce(lattice[tuple(low)], lattice[tuple(high)])
+    return lattice
+
+
+def _straddled_cells(lattice: np.ndarray) -> np.ndarray:
+    """Cells of a node lattice (m,m,m) -> (m-1,)*3 whose 8 corners include both signs (or 0)."""
+    return (_over_corners(lattice, np.minimum) <= 0.0) & (_over_corners(lattice, np.maximum) >= 0.0)
 
 
 def _corner_max_abs(lattice: np.ndarray) -> np.ndarray:
     """Largest |value| over each cell's 8 corners: (m,m,m) nodes -> (m-1,)*3 cells."""
-    largest = np.abs(lattice)
-    for a in range(3):
-        high = [slice(None)] * 3
-        high[a] = slice(1, None)
-        low = [slice(None)] * 3
-        low[a] = slice(None, -1)
-        largest = np.maximum(largest[tuple(low)], largest[tuple(high)])
-    return largest
+    return _over_corners(np.abs(lattice), np.maximum)
 
 
 # A cell may hold the zero level only if every corner's |SDF| is within this factor of the
