@@ -29,7 +29,7 @@ class Linearisation:
     terms: list[TermRows]
     decoded_points: int = 0
     token: int = 0
-    bound: BoundSdf | None = None  # the decoder bound to state.latent, reused by linearise
+    bound: BoundSdf | None = None  # the decoder bound to state.latent (set by evaluate)
 
     def stacked(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(residuals, jacobian, weights, huber thresholds, valid) over all terms."""
@@ -88,13 +88,12 @@ class CompletionProblem:
 
     def linearise(self, lin: Linearisation) -> Linearisation:
         """Add the Jacobians to the rows of the most recent `evaluate`."""
-        if lin.token != self._token:
+        if lin.token != self._token or lin.bound is None:
             raise RuntimeError("linearise() needs the most recent evaluation of the problem")
         queries = [block.jacobian_points() for block in self.blocks]
         counts = [len(q) for q in queries]
-        # Binding folds the latent into the layers' biases: once per state is enough.
-        bound = lin.bound or BoundSdf(self.decoder, lin.state.latent)
-        samples = bound.samples(np.concatenate(queries))
+        # The evaluation's binding (the latent folded into the layers' biases) serves here too.
+        samples = lin.bound.samples(np.concatenate(queries))
         self.decoded_jacobians += len(samples.sdf)
         jacobians: list[np.ndarray] = []
         start = 0
