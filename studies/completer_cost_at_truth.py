@@ -1,7 +1,7 @@
 """Is a bad fit the solver's fault or the objective's? Fit again, starting at the true pose.
 
 Usage: .venv/bin/python studies/completer_cost_at_truth.py --species strawberry --first-case 1000
-       [--count 20] [--variants full,no_depth] [--threads 2] [--starts K]
+       [--count 20] [--variants full,no_depth] [--threads 2] [--starts K] [--set hard]
 
 Supports decision 012 (docs/decisions/012-restarts-of-mostly-unseen-fruits.md). For each
 `fruitmap bench completer` case (wire-format input, as the benchmark completes it) and variant,
@@ -37,6 +37,7 @@ def main() -> None:
     parser.add_argument("--variants", default="full,no_depth")
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--starts", type=int, default=0, help="also fit from K hypotheses")
+    parser.add_argument("--set", dest="case_set", default="standard", help="standard or hard")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     prior = load_prior(args.species)
@@ -48,7 +49,7 @@ def main() -> None:
         f"| terms default | terms from truth{multi} |"
     )
     print("|---|---|---|---|---|---|---|---|" + ("---|" if args.starts else ""))
-    for case in wire_cases(args.species, args.count, args.first_case):
+    for case in wire_cases(args.species, args.count, args.first_case, case_set=args.case_set):
         for variant in variants:
             inp = with_params(case.inp, VARIANTS[variant])
             cells = []
