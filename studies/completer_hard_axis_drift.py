@@ -42,14 +42,15 @@ def main() -> None:
     torch.set_num_threads(args.threads)
 
     solves: list[tuple[int, float, np.ndarray]] = []
-    solve = lm.solve
+    solve_steps = lm.solve_steps
 
-    def recording_solve(problem, state, settings, stop_check=None):
-        result = solve(problem, state, settings, stop_check)
+    def recording_solve_steps(problem, state, settings, stop_check=None):
+        result = yield from solve_steps(problem, state, settings, stop_check)
         solves.append((settings.max_iterations, result.cost, result.state.T_world_object))
         return result
 
-    pipeline.lm.solve = recording_solve  # the pipeline calls lm.solve through its module
+    # Every solve, one by one (lm.solve) or in lock-step (lockstep.py), runs lm.solve_steps.
+    lm.solve_steps = recording_solve_steps
     print("| case | seen | chosen start | best start | result | status |")
     print("|---|---|---|---|---|---|")
     for species in args.species:

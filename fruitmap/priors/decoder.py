@@ -171,12 +171,14 @@ class SdfDecoder(nn.Module):
 
     @torch.no_grad()
     def bind(self, latent: Tensor) -> LatentBoundDecoder:
-        """D(., z) for one latent (C,): the fast paths, prepared once for many calls."""
+        """D(., z) for one latent (C,), or for G latents (G, C) of which each point names one
+        (`groups` of the bound decoder's calls): the fast paths, prepared once for many calls."""
         weight = self.output.weight
         latent = torch.as_tensor(latent).to(device=weight.device, dtype=weight.dtype)
-        if latent.shape != (self.latent_size,):
+        if latent.shape[-1:] != (self.latent_size,) or latent.ndim not in (1, 2):
             raise InvalidArgumentError(
-                f"latent must be ({self.latent_size},), got {tuple(latent.shape)}",
+                f"latent must be ({self.latent_size},) or (G, {self.latent_size}), got "
+                f"{tuple(latent.shape)}",
                 reason="BAD_LATENT",
             )
         return LatentBoundDecoder(self, latent)
@@ -185,7 +187,11 @@ class SdfDecoder(nn.Module):
 class LatentBoundDecoder:
     """An SdfDecoder with its latent fixed: the latent part of every layer that sees z is folded
     into that layer's bias once (W_x x + (W_z z + b)) and the weights are kept transposed, so a
-    call costs only the per-point work. Valid while the decoder's weights do not change."""
+    call costs only the per-point work. Valid while the decoder's weights do not change.
+
+    Bound to G latents (G, C), a call's `groups` (N,) names each point's latent, and the rows
+    take their group's bias: several fits decode in one call (the lock-step solves of
+    fruitmap.completer.lockstep)."""
 
     def __init__(self, decoder: SdfDecoder, latent: Tensor):
         self.radius_bound_m = decoder.radius_bound_m
@@ -198,7 +204,10 @@ class LatentBoundDecoder:
         for index, layer in enumerate(decoder.hidden):
             if index in input_layers:
                 W_h, W_x, W_z, b = decoder._split(index)
-                bias = torch.addmv(b, W_z, latent)
+                if latent.ndim == 1:
+                    bias = torch.addmv(b, W_z, latent)
+                else:
+                    bias = torch.addmm(b, latent, W_z.t())  # (G, H): one bias per latent
                 self.layers.append((W_h if index > 0 else None, W_x, W_z, bias))
             else:
                 self.layers.append((layer.weight, None, None, layer.bias))
@@ -209,18 +218,37 @@ class LatentBoundDecoder:
         self.output_weight = decoder.output.weight[0]
         self.output_bias = decoder.output.bias
 
+    def _groups_checked(self, points: Tensor, groups: Tensor | None) -> Tensor | None:
+        grouped = self.layers[0][3].ndim == 2
+        if grouped != (groups is not None):
+            raise InvalidArgumentError(
+                "a decoder bound to several latents needs each point's group, and only it",
+                reason="BAD_LATENT",
+            )
+        if groups is not None and groups.shape != (points.shape[0],):
+            raise InvalidArgumentError(
+                f"groups must be ({points.shape[0]},), got {tuple(groups.shape)}",
+                reason="BAD_LATENT",
+            )
+        return groups
+
     @torch.no_grad()
-    def sdf(self, points: Tensor) -> Tensor:
-        """SDF (N,) at object-frame points (N,3) in metres."""
+    def sdf(self, points: Tensor, groups: Tensor | None = None) -> Tensor:
+        """SDF (N,) at object-frame points (N,3) in metres (`groups`: see the class)."""
+        groups = self._groups_checked(points, groups)
         sdf = points.new_empty(points.shape[0])
         for start in range(0, points.shape[0], _CHUNK_ROWS):
             stop = start + _CHUNK_ROWS
-            self._chunk(points[start:stop], sdf[start:stop], None, None)
+            rows = None if groups is None else groups[start:stop]
+            self._chunk(points[start:stop], sdf[start:stop], None, None, rows)
         return sdf
 
     @torch.no_grad()
-    def sdf_and_jacobians(self, points: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+    def sdf_and_jacobians(
+        self, points: Tensor, groups: Tensor | None = None
+    ) -> tuple[Tensor, Tensor, Tensor]:
         """SDF (N,), dSDF/dpoint (N,3) and dSDF/dlatent (N,C) in one pass (see SdfDecoder)."""
+        groups = self._groups_checked(points, groups)
         n = points.shape[0]
         sdf = points.new_empty(n)
         d_x = points.new_empty(n, 3)
@@ -229,14 +257,24 @@ class LatentBoundDecoder:
         # matrix products, dominate on CPU (4096-row blocks were the fastest in quick tests).
         for start in range(0, n, _CHUNK_ROWS):
             stop = min(start + _CHUNK_ROWS, n)
-            self._chunk(points[start:stop], sdf[start:stop], d_x[start:stop], d_z[start:stop])
+            rows = None if groups is None else groups[start:stop]
+            self._chunk(points[start:stop], sdf[start:stop], d_x[start:stop], d_z[start:stop], rows)
         return sdf, d_x, d_z
 
-    def _chunk(self, points: Tensor, sdf: Tensor, d_x: Tensor | None, d_z: Tensor | None) -> None:
+    def _chunk(
+        self,
+        points: Tensor,
+        sdf: Tensor,
+        d_x: Tensor | None,
+        d_z: Tensor | None,
+        groups: Tensor | None = None,
+    ) -> None:
         x = points / self.radius_bound_m
         active: list[Tensor] = []
         h = x
         for (W_h_t, W_x_t), (_, _, _, bias) in zip(self.transposed, self.layers, strict=True):
+            if groups is not None and bias.ndim == 2:
+                bias = bias[groups]  # each row its latent's bias
             if W_h_t is None:
                 pre = torch.addmm(bias, x, W_x_t)
             else:

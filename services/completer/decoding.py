@@ -125,3 +125,67 @@ class BoundSdf:
             return evaluate_sdf(self._decoder, points_object, self._latent)
         record_jacobian(n)
         return _samples(n, *self._bound.sdf_and_jacobians(self._tensor(points_object)))
+
+
+class BoundSdfs:
+    """The decoder prepared for several latents at once: `values(parts)` and `samples(parts)`
+    take one point array per latent and decode them all in ONE decoder call (each point with
+    its own latent's folded biases), so that fits run in lock-step share their calls."""
+
+    def __init__(self, decoder: Any, latents: list[np.ndarray]):
+        self._decoder = decoder
+        self._latents = [np.asarray(z, dtype=np.float64) for z in latents]
+        self._bound = None
+        if callable(getattr(type(decoder), "bind", None)) and len(latents) > 1:
+            import torch
+
+            self._dtype, self._device = _decoder_tensor_kind(decoder)
+            stacked = torch.as_tensor(np.stack(self._latents), dtype=self._dtype)
+            self._bound = decoder.bind(stacked.to(self._device))
+            self._torch = torch
+        else:  # one latent, or a decoder without `bind`: one binding per latent
+            self._single = [BoundSdf(decoder, z) for z in self._latents]
+
+    def _inputs(self, parts: list[np.ndarray]):
+        torch = self._torch
+        counts = [len(part) for part in parts]
+        points = torch.as_tensor(np.concatenate(parts), dtype=self._dtype, device=self._device)
+        groups = torch.repeat_interleave(
+            torch.arange(len(parts), device=self._device),
+            torch.as_tensor(counts, device=self._device),
+        )
+        return points, groups, np.cumsum(counts)[:-1]
+
+    def values(self, parts: list[np.ndarray]) -> list[np.ndarray]:
+        """SDF values of `parts[g]` under latent g, for every g."""
+        if self._bound is None:
+            return [bound.values(part) for bound, part in zip(self._single, parts, strict=True)]
+        n = sum(len(part) for part in parts)
+        if n == 0:
+            return [np.zeros(0) for _ in parts]
+        points, groups, splits = self._inputs(parts)
+        record_forward(n)
+        return np.split(_to_numpy(self._bound.sdf(points, groups)).reshape(n), splits)
+
+    def samples(self, parts: list[np.ndarray]) -> list[SdfSamples]:
+        """SDF values and Jacobians of `parts[g]` under latent g, for every g."""
+        if self._bound is None:
+            return [bound.samples(part) for bound, part in zip(self._single, parts, strict=True)]
+        n = sum(len(part) for part in parts)
+        if n == 0:
+            return [
+                evaluate_sdf(self._decoder, part, z)
+                for part, z in zip(parts, self._latents, strict=True)
+            ]
+        points, groups, splits = self._inputs(parts)
+        record_jacobian(n)
+        every = _samples(n, *self._bound.sdf_and_jacobians(points, groups))
+        return [
+            SdfSamples(sdf, grad_point, grad_latent)
+            for sdf, grad_point, grad_latent in zip(
+                np.split(every.sdf, splits),
+                np.split(every.grad_point, splits),
+                np.split(every.grad_latent, splits),
+                strict=True,
+            )
+        ]

@@ -13,7 +13,7 @@ bound its parameters with `admissible(state)`: a step outside is rejected like a
 from __future__ import annotations
 
 import enum
-from collections.abc import Callable
+from collections.abc import Callable, Generator
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -95,6 +95,23 @@ def _cost(linearisation: Any, valid: np.ndarray, robust: bool) -> tuple[float, d
     return sum(per_term.values()), per_term
 
 
+@dataclass(frozen=True)
+class Evaluate:
+    """A request of `solve_steps`: the problem's evaluation at `state` (residuals only)."""
+
+    state: Any
+
+
+@dataclass(frozen=True)
+class Linearise:
+    """A request of `solve_steps`: the problem's linearisation of its latest evaluation."""
+
+    evaluation: Any
+
+
+SolveSteps = Generator["Evaluate | Linearise", Any, LmResult]
+
+
 def solve(
     problem: LmProblem,
     initial_state: Any,
@@ -102,9 +119,31 @@ def solve(
     stop_check: Callable[[], None] | None = None,
 ) -> LmResult:
     """Minimise the problem's robust weighted least-squares cost from `initial_state`."""
+    steps = solve_steps(problem, initial_state, settings, stop_check)
+    answer = None
+    while True:
+        try:
+            request = steps.send(answer)
+        except StopIteration as done:
+            return done.value
+        if isinstance(request, Evaluate):
+            answer = problem.evaluate(request.state)
+        else:
+            answer = problem.linearise(request.evaluation)
+
+
+def solve_steps(
+    problem: LmProblem,
+    initial_state: Any,
+    settings: LmSettings,
+    stop_check: Callable[[], None] | None = None,
+) -> SolveSteps:
+    """`solve` as a generator: it yields each evaluation and linearisation it needs and receives
+    the problem's answer, so that a caller can answer several solves' requests together
+    (fruitmap.completer.lockstep). Everything else calls the problem directly."""
     state = initial_state
     problem.refresh(state)
-    lin = problem.linearise(problem.evaluate(state))
+    lin = yield Linearise((yield Evaluate(state)))
     evaluations = 1
     damping = settings.initial_damping
     nu = 2.0
@@ -114,12 +153,19 @@ def solve(
     accepted = 0
     iteration = 0
     stalls = 0
+    assembled: tuple[Any, bool] | None = None  # the linearisation and Huber flag of H, g
     while iteration < settings.max_iterations:
         if stop_check is not None:
             stop_check()
         robust = iteration >= settings.huber_start_iteration
-        r, J, w, tau, valid = lin.stacked()
-        cost, _ = _cost(lin, valid, robust)
+        # After a rejected step only the damping changes: H and g are still those of `lin`.
+        if assembled is None or assembled[0] is not lin or assembled[1] != robust:
+            assembled = (lin, robust)
+            r, J, w, tau, valid = lin.stacked()
+            cost, _ = _cost(lin, valid, robust)
+            p = np.where(valid, w, 0.0) * (huber_weights(r, tau) if robust else 1.0)
+            H = J.T @ (p[:, None] * J)
+            g = J.T @ (p * r)
         if not history or history[-1] != cost:
             history.append(cost)
             # Each linearisation may drop or keep different rows (occlusion) and re-weight them,
@@ -133,9 +179,6 @@ def solve(
                 if stalls >= 2:
                     status = LmStatus.CONVERGED_COST
                     break
-        p = np.where(valid, w, 0.0) * (huber_weights(r, tau) if robust else 1.0)
-        H = J.T @ (p[:, None] * J)
-        g = J.T @ (p * r)
         if np.max(np.abs(g)) <= settings.gradient_tolerance:
             status = LmStatus.CONVERGED_GRADIENT
             break
@@ -152,7 +195,7 @@ def solve(
         candidate = problem.retract(state, delta) if solved else None
         admissible = getattr(problem, "admissible", None)
         if candidate is not None and (admissible is None or admissible(candidate)):
-            candidate_lin = problem.evaluate(candidate)
+            candidate_lin = yield Evaluate(candidate)
             evaluations += 1
             candidate_cost, _ = _cost(candidate_lin, valid, robust)
             # Predicted decrease of the quadratic model of cost/2 (Madsen et al., Eq. 3.10).
@@ -166,7 +209,7 @@ def solve(
                 previous_state = state
                 state = candidate
                 if problem.refresh(state):
-                    candidate_lin = problem.evaluate(state)
+                    candidate_lin = yield Evaluate(state)
                     evaluations += 1
                 lin = candidate_lin
                 if actual <= 0.5 * settings.relative_decrease_tolerance * cost:
@@ -176,7 +219,7 @@ def solve(
                     status = LmStatus.CONVERGED_STEP
                     break
                 if iteration < settings.max_iterations:
-                    lin = problem.linearise(lin)
+                    lin = yield Linearise(lin)
                 continue
         # Rejected: no finite step (a singular system), a step outside the admissible region (a
         # bound on the parameters, e.g. a plausible scale), or no decrease. Damp more; damping

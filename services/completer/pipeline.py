@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from fruitmap.completer import lm, plausibility
+from fruitmap.completer import lm, lockstep, plausibility
 from fruitmap.completer.coverage import observed_fraction
 from fruitmap.completer.decoder_work import counting
 from fruitmap.completer.decoding import evaluate_sdf_values
@@ -63,6 +63,9 @@ HYPOTHESIS_POINTS = 500
 # points), and a weak prior can step to a latent without any surface.
 ADMISSIBLE_REACH = 0.75
 ADMISSIBLE_INSIDE = 0.25
+# The fits from several starts (hypotheses, restarts) run in lock-step, their decoder calls
+# shared (lockstep.py); False runs them one by one (the same results up to float rounding).
+LOCKSTEP_FITS = True
 # Beyond this many mean-shape radii the SDF is > 1 cm = 10 sigma for any plausible latent: free
 # space, not worth decoding along a ray.
 DECODE_RADIUS_FACTOR = 1.3
@@ -199,7 +202,28 @@ class _Solver:
     stop_check: StopCheck | None
 
     def fit(self, state: FitState) -> lm.LmResult:
+        """The joint fit from `state`, its rays placed around it (not where the last fit left
+        them, so that no fit depends on the ones before it)."""
+        self.problem.place_samples(state)
         return lm.solve(self.problem, state, self.settings, self.stop_check)
+
+    def fit_all(self, states: list[FitState]) -> list[lm.LmResult]:
+        """`fit` from each state; in lock-step, decoded together (lockstep.py)."""
+        return _fit_all(self.problem, states, self.settings, self.stop_check)
+
+
+def _fit_all(problem, states: list[FitState], settings, stop_check) -> list[lm.LmResult]:
+    """One fit of `problem` from each state, each with its rays placed around its start."""
+    if not LOCKSTEP_FITS or len(states) <= 1:
+        results = []
+        for state in states:
+            problem.place_samples(state)
+            results.append(lm.solve(problem, state, settings, stop_check))
+        return results
+    problems = lockstep.copies(problem, len(states))
+    for copied, state in zip(problems, states, strict=True):
+        copied.place_samples(state)
+    return lockstep.solve_together(problems, states, settings, stop_check)
 
 
 def _cropped(inp: CompletionInput, params: CompletionParams) -> CompletionInput:
@@ -414,8 +438,8 @@ def _best_hypothesis(fruit: _Fruit, guess, points, admissible, stop_check) -> Fi
         huber_start_iteration=0,
     )
     best, best_cost = start, np.inf
-    for state in _rotation_starts(guess, prior, count, params.hypothesis_tilt_deg):
-        result = lm.solve(problem, state, settings, stop_check)
+    starts = _rotation_starts(guess, prior, count, params.hypothesis_tilt_deg)
+    for result in _fit_all(problem, starts, settings, stop_check):
         if result.cost < best_cost:
             best, best_cost = result.state, result.cost
     # Only the rotation is taken from the short fit; centre, scale and latent restart from the
@@ -473,7 +497,6 @@ def _joint_solver(inp: CompletionInput, fruit: _Fruit, initial: _Start, stop_che
                     prior.radius_bound_m, DECODE_RADIUS_FACTOR * mean_shape_extent(prior).radius_m
                 ),
             )
-            render_block.set_sampling(initial.state)
             blocks.append(render_block)
     if params.use_latent_term:
         blocks.append(LatentBlock(prior.latent_size, weight=params.latent_weight))
@@ -494,7 +517,7 @@ def _fit(solver: _Solver, initial: _Start, bounds) -> tuple[lm.LmResult, str]:
     upright = FitState.at(initial.guess.T_world_object, initial.guess.latent.copy())
     reasons = plausibility.check(fit.state.T_world_object, bounds)
     if reasons and not np.allclose(initial.state.T_object_world, upright.T_object_world):
-        retry = solver.fit(upright)  # solve re-places the rays
+        retry = solver.fit(upright)
         if not plausibility.check(retry.state.T_world_object, bounds):
             note = f"; refitted from upright after an implausible fit ({'; '.join(reasons)})"
             return retry, note
@@ -536,7 +559,7 @@ def _restart(
         guess, fruit.prior, params.restart_rotations, params.hypothesis_tilt_deg
     )
     try:
-        candidates = [fit] + [solver.fit(state) for state in starts]
+        candidates = [fit, *solver.fit_all(starts)]
     except ResourceExhaustedError as error:
         # Only measuring: a request whose answer is already fitted is not failed for it.
         if restart or not _out_of_budget(error):

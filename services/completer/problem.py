@@ -3,13 +3,15 @@
 `evaluate` computes residuals from SDF values only (the decoder's forward pass): this is all
 a trial step of the solver needs. `linearise` then adds the Jacobians of an evaluated state with
 ONE batched decoder call over every block's points (the per-point gradients w.r.t. point and
-latent come from a single backward pass). `retract` applies an increment the way the Jacobians
-assume it: T_object_world <- exp(xi) T_object_world, z <- z + dz.
+latent come from a single backward pass). `evaluate_steps` and `jacobian_queries` /
+`with_jacobians` are the same two phases with the decoding left to the caller, who may decode
+several fits in one call (fruitmap.completer.lockstep). `retract` applies an increment the way
+the Jacobians assume it: T_object_world <- exp(xi) T_object_world, z <- z + dz.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Generator
 from dataclasses import dataclass
 from typing import Any
 
@@ -17,7 +19,13 @@ import numpy as np
 
 from fruitmap.completer.decoding import BoundSdf, SdfSamples
 from fruitmap.completer.rendering import RenderBlock
-from fruitmap.completer.residual_block import POSE_DOF, FitState, ResidualBlock, TermRows
+from fruitmap.completer.residual_block import (
+    POSE_DOF,
+    FitState,
+    ResidualBlock,
+    TermRows,
+    run_steps,
+)
 from fruitmap.geometry import sim3, so3
 
 
@@ -68,36 +76,45 @@ class CompletionProblem:
         self.decoded_jacobians = 0
         self._token = 0
 
-    def evaluate(self, state: FitState) -> Linearisation:
-        """Residual rows at `state` from SDF values only (no Jacobians)."""
-        counter = [0]
-        bound = BoundSdf(self.decoder, state.latent)
-
-        def sdf_values(points: np.ndarray) -> np.ndarray:
-            counter[0] += len(points)
-            return bound.values(points)
-
+    def evaluate_steps(self, state: FitState) -> Generator[np.ndarray, np.ndarray, Linearisation]:
+        """Residual rows at `state` from SDF values only (no Jacobians), as a generator: yields
+        the object-frame points whose SDF under `state.latent` it needs, receives the values."""
+        decoded = 0
         terms: list[TermRows] = []
         for block in self.blocks:
-            terms.extend(block.evaluate_values(state, sdf_values))
-        self.decoded_values += counter[0]
+            steps = block.evaluate_steps(state)
+            values = None
+            while True:
+                try:
+                    points = steps.send(values)
+                except StopIteration as done:
+                    terms.extend(done.value)
+                    break
+                decoded += len(points)
+                values = yield points
+        self.decoded_values += decoded
         self._token += 1
-        return Linearisation(
-            state, terms, decoded_points=counter[0], token=self._token, bound=bound
-        )
+        return Linearisation(state, terms, decoded_points=decoded, token=self._token)
 
-    def linearise(self, lin: Linearisation) -> Linearisation:
-        """Add the Jacobians to the rows of the most recent `evaluate`."""
-        if lin.token != self._token or lin.bound is None:
+    def evaluate(self, state: FitState) -> Linearisation:
+        """Residual rows at `state` from SDF values only (no Jacobians)."""
+        bound = BoundSdf(self.decoder, state.latent)
+        lin = run_steps(self.evaluate_steps(state), bound.values)
+        lin.bound = bound
+        return lin
+
+    def jacobian_queries(self, lin: Linearisation) -> np.ndarray:
+        """The points whose SDF Jacobians the rows of `lin` (the most recent evaluation) need."""
+        if lin.token != self._token:
             raise RuntimeError("linearise() needs the most recent evaluation of the problem")
-        queries = [block.jacobian_points() for block in self.blocks]
-        counts = [len(q) for q in queries]
-        # The evaluation's binding (the latent folded into the layers' biases) serves here too.
-        samples = lin.bound.samples(np.concatenate(queries))
-        self.decoded_jacobians += len(samples.sdf)
+        return np.concatenate([block.jacobian_points() for block in self.blocks])
+
+    def with_jacobians(self, lin: Linearisation, samples: SdfSamples) -> Linearisation:
+        """`lin` with each term's Jacobian, from the decoder's samples at `jacobian_queries`."""
         jacobians: list[np.ndarray] = []
         start = 0
-        for block, count in zip(self.blocks, counts, strict=False):
+        for block in self.blocks:
+            count = len(block.jacobian_points())
             part = SdfSamples(
                 samples.sdf[start : start + count],
                 samples.grad_point[start : start + count],
@@ -105,9 +122,18 @@ class CompletionProblem:
             )
             jacobians.extend(block.jacobian(part))
             start += count
+        self.decoded_jacobians += start
         for term, jacobian in zip(lin.terms, jacobians, strict=True):
             term.jacobian = jacobian
         return lin
+
+    def linearise(self, lin: Linearisation) -> Linearisation:
+        """Add the Jacobians to the rows of the most recent `evaluate`."""
+        queries = self.jacobian_queries(lin)
+        if lin.bound is None:
+            raise RuntimeError("linearise() needs an evaluation made by evaluate()")
+        # The evaluation's binding (the latent folded into the layers' biases) serves here too.
+        return self.with_jacobians(lin, lin.bound.samples(queries))
 
     def admissible(self, state: FitState) -> bool:
         """Whether the solver may step to `state` (all states without a bound)."""
@@ -118,6 +144,12 @@ class CompletionProblem:
             T_object_world=sim3.exp(delta[:POSE_DOF]) @ state.T_object_world,
             latent=state.latent + delta[POSE_DOF:],
         )
+
+    def place_samples(self, state: FitState) -> None:
+        """Place every view's ray samples around `state`'s centre (a fit from a new start)."""
+        for block in self.blocks:
+            if isinstance(block, RenderBlock):
+                block.set_sampling(state)
 
     def refresh(self, state: FitState) -> bool:
         """Re-place ray samples if the centre drifted; True when the residuals changed."""

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from fruitmap.completer.decoding import SdfSamples
-from fruitmap.completer.residual_block import POSE_DOF, FitState, SdfValues, TermRows
+from fruitmap.completer.residual_block import POSE_DOF, FitState, SdfRequests, TermRows
 
 
 class LatentBlock:
@@ -15,7 +15,8 @@ class LatentBlock:
         self.latent_size = int(latent_size)
         self.weight = float(weight)
 
-    def evaluate_values(self, state: FitState, sdf_values: SdfValues) -> list[TermRows]:
+    def evaluate_steps(self, state: FitState) -> SdfRequests:
+        yield from ()  # no decoder work
         c = self.latent_size
         return [
             TermRows(

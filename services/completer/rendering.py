@@ -24,7 +24,12 @@ import scipy.sparse
 from scipy.special import expit
 
 from fruitmap.completer.decoding import SdfSamples
-from fruitmap.completer.residual_block import FitState, SdfValues, TermRows, sdf_parameter_rows
+from fruitmap.completer.residual_block import (
+    FitState,
+    SdfRequests,
+    TermRows,
+    sdf_parameter_rows,
+)
 from fruitmap.completer.types import ViewObservation
 from fruitmap.geometry import sim3
 from fruitmap.geometry.camera import pixel_directions
@@ -218,13 +223,14 @@ class RenderBlock:
         moved = np.abs(centre_depth - self.sampling_centre_depth_m)
         return bool(np.any(moved > tolerance * self.radius_bound_m * scale))
 
-    def _decode(self, points: np.ndarray, inside: np.ndarray, sdf_values: SdfValues) -> np.ndarray:
+    def _decode_steps(self, points: np.ndarray, inside: np.ndarray) -> SdfRequests:
         """SDF (n, N) at the samples: decoded inside the sphere, the clamp distance elsewhere;
-        the bool array of decoded samples is kept in self._decoded."""
+        the bool array of decoded samples is kept in self._decoded. Yields the points to
+        decode, front to back, and receives their SDF values (residual_block.SdfRequests)."""
         n, N = inside.shape
         sdf = np.full((n, N), self.clamp_distance_m)
         if not self.trace:
-            sdf[inside] = sdf_values(points[inside])
+            sdf[inside] = yield points[inside]
             self._decoded = inside
             self.decoded_samples = int(inside.sum())
             return sdf
@@ -238,7 +244,7 @@ class RenderBlock:
         while active.any():
             rays = rows_all[active]
             k = pointer[rays]
-            v = sdf_values(points[rays, k])
+            v = yield points[rays, k]
             sdf[rays, k] = v
             decoded[rays, k] = True
             transmittance[rays] *= expit(v / self.sigma)  # 1 - o
@@ -262,12 +268,12 @@ class RenderBlock:
         self.decoded_samples = int(decoded.sum())
         return sdf
 
-    def evaluate_values(self, state: FitState, sdf_values: SdfValues) -> list[TermRows]:
+    def evaluate_steps(self, state: FitState) -> SdfRequests:
         n, N = self.sample_points_world.shape[:2]
         points = sim3.act(state.T_object_world, self.sample_points_world.reshape(-1, 3))
         points = points.reshape(n, N, 3)
         inside = np.einsum("nsi,nsi->ns", points, points) < self.decode_radius_m**2
-        sdf = self._decode(points, inside, sdf_values)
+        sdf = yield from self._decode_steps(points, inside)
         occupancy = expit(-sdf / self.sigma)
         rendered = render(occupancy, self.first_depth, self.step)
         d_occupancy_d_sdf = -occupancy * (1.0 - occupancy) / self.sigma

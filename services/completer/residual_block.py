@@ -5,8 +5,10 @@ The parameters are x = [xi (7), z (C)]: a left sim(3) increment of T_object_worl
 that a trial step of the solver costs only SDF values, and so that one decoder call gives the
 Jacobians of every block:
 
-1. `evaluate_values(state, sdf_values)`: residuals and weights (rows without a Jacobian);
-   `sdf_values(points_object)` is the decoder's forward pass for the state's latent;
+1. `evaluate_steps(state)`: residuals and weights (rows without a Jacobian), as a generator
+   that yields the object-frame points it needs SDF values of (under the state's latent) and
+   receives them (`SdfRequests`), so that a caller may decode the requests of several fits in
+   one decoder call (fruitmap.completer.lockstep); `run_steps` answers them one by one;
 2. `jacobian_points()`: the object-frame points of the last evaluation whose SDF gradient the
    rows need (rows of negligible sensitivity are left out), then `jacobian(samples)` with the
    decoder's values and gradients at those points.
@@ -14,9 +16,9 @@ Jacobians of every block:
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Generator
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -26,6 +28,19 @@ from fruitmap.geometry import sim3
 POSE_DOF = 7
 
 SdfValues = Callable[[np.ndarray], np.ndarray]
+# Yields (n, 3) object-frame points, receives their (n,) SDF values, returns the term rows.
+SdfRequests = Generator[np.ndarray, np.ndarray, list["TermRows"]]
+
+
+def run_steps(steps: Generator[np.ndarray, np.ndarray, Any], sdf_values: SdfValues) -> Any:
+    """Answer each of a generator's point requests with `sdf_values`; return its result."""
+    values = None
+    while True:
+        try:
+            points = steps.send(values)
+        except StopIteration as done:
+            return done.value
+        values = sdf_values(points)
 
 
 @dataclass
@@ -68,12 +83,12 @@ class TermRows:
 
 
 class ResidualBlock(Protocol):
-    def evaluate_values(self, state: FitState, sdf_values: SdfValues) -> list[TermRows]: ...
+    def evaluate_steps(self, state: FitState) -> SdfRequests: ...
 
     def jacobian_points(self) -> np.ndarray: ...
 
     def jacobian(self, samples: SdfSamples) -> list[np.ndarray]:
-        """One Jacobian per term returned by the last `evaluate_values`, same order."""
+        """One Jacobian per term returned by the last `evaluate_steps`, same order."""
         ...
 
 

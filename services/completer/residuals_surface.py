@@ -5,7 +5,12 @@ from __future__ import annotations
 import numpy as np
 
 from fruitmap.completer.decoding import SdfSamples
-from fruitmap.completer.residual_block import FitState, SdfValues, TermRows, sdf_parameter_rows
+from fruitmap.completer.residual_block import (
+    FitState,
+    SdfRequests,
+    TermRows,
+    sdf_parameter_rows,
+)
 from fruitmap.geometry import sim3
 
 
@@ -18,13 +23,14 @@ class SurfaceBlock:
         self.huber_m = float(huber_m)
         self._points_object = np.zeros((0, 3))
 
-    def evaluate_values(self, state: FitState, sdf_values: SdfValues) -> list[TermRows]:
+    def evaluate_steps(self, state: FitState) -> SdfRequests:
         self._points_object = sim3.act(state.T_object_world, self.points_world)
         n = len(self.points_world)
+        residuals = yield self._points_object
         return [
             TermRows(
                 name="surface",
-                residuals=sdf_values(self._points_object),
+                residuals=residuals,
                 jacobian=None,
                 weights=np.full(n, self.weight / max(n, 1)),
                 huber=self.huber_m,
