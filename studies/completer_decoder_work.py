@@ -4,9 +4,10 @@ Usage: .venv/bin/python studies/completer_decoder_work.py --species sweet_pepper
        [--settings 'default;seed1;...'] [--sets s0,hard] [--count 20] [--threads 1]
        [--fruit-meshes DIR [--mesh-scale S]]   # adds the set 'scans': 21 cases of those meshes
 
-Supports decisions 030 (docs/decisions/030-sixteen-ray-samples.md) and 031
+Supports decisions 030 (docs/decisions/030-sixteen-ray-samples.md), 031
 (docs/decisions/031-hypotheses-ranked-by-the-full-loss-not-adopted.md, run at commit 7546840,
-which had that option). Completes the cases
+which had that option) and 034 (`jacobian T`: the renderer's Jacobian tolerance,
+rendering.JACOBIAN_TOLERANCE, default 1e-4). Completes the cases
 of `fruitmap bench completer` (wire-format input, as the benchmark completes them) on the three
 standard sets (first case 0, 1000, 2000) and the hard set, with each setting's overrides on top
 of the species' defaults, and prints one markdown row per (setting, set): median decoder points
@@ -42,6 +43,7 @@ SETS["hard"] = (0, "hard")
 def main() -> None:
     import torch
 
+    from fruitmap.completer import rendering
     from fruitmap.completer.parameters import CompletionParams
     from fruitmap.completer.pipeline import complete
     from fruitmap.evaluation.harness import score, wire_cases, with_params
@@ -74,7 +76,10 @@ def main() -> None:
             cases = wire_cases(args.species, args.count, first, case_set=case_set)
         complete(cases[0].inp, prior)  # warm-up
         for name in args.settings.split(";"):
-            overrides = CompletionParams(**SETTINGS[name])
+            # "jacobian T": rendering.JACOBIAN_TOLERANCE = T (not a request parameter).
+            tolerance = float(name.split()[1]) if name.startswith("jacobian ") else 1e-4
+            rendering.JACOBIAN_TOLERANCE = tolerance
+            overrides = CompletionParams(**SETTINGS.get(name, {}))
             times, points, once, rows = [], [], [], []
             for case in cases:
                 inp = with_params(case.inp, overrides)

@@ -44,6 +44,9 @@ SKIP_SAFETY = 0.9
 # A ray stops once less than this fraction of it passes: the rest changes the rendered mask by
 # less than 1e-4 and the depth by less than 1e-4 of the sampling range.
 OPAQUE_TRANSMITTANCE = 1e-4
+# A sample's SDF Jacobian is decoded only where its derivative coefficient is at least this
+# share of the largest one of the evaluation (the default of RenderBlock's jacobian_tolerance).
+JACOBIAN_TOLERANCE = 1e-4
 
 
 @dataclass
@@ -166,7 +169,7 @@ class RenderBlock:
         use_mask: bool = True,
         decode_radius_m: float | None = None,
         trace: bool = True,
-        jacobian_tolerance: float = 1e-4,
+        jacobian_tolerance: float | None = None,
     ):
         self.rays = rays
         self.samples_per_ray = int(samples_per_ray)
@@ -181,7 +184,9 @@ class RenderBlock:
         self.use_depth = use_depth
         self.use_mask = use_mask
         self.trace = trace
-        self.jacobian_tolerance = float(jacobian_tolerance)
+        self.jacobian_tolerance = float(
+            JACOBIAN_TOLERANCE if jacobian_tolerance is None else jacobian_tolerance
+        )
         self.sampling_centre_depth_m = np.zeros(len(rays.T_world_camera))
         self.sample_points_world = np.zeros((len(rays), self.samples_per_ray, 3))
         self.first_depth = np.zeros(len(rays))
