@@ -19,6 +19,8 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from fruitmap.completer.steps import run_steps
+
 
 class LmStatus(enum.Enum):
     CONVERGED_GRADIENT = "converged_gradient"
@@ -119,17 +121,13 @@ def solve(
     stop_check: Callable[[], None] | None = None,
 ) -> LmResult:
     """Minimise the problem's robust weighted least-squares cost from `initial_state`."""
-    steps = solve_steps(problem, initial_state, settings, stop_check)
-    answer = None
-    while True:
-        try:
-            request = steps.send(answer)
-        except StopIteration as done:
-            return done.value
+
+    def answer(request: Evaluate | Linearise) -> Any:
         if isinstance(request, Evaluate):
-            answer = problem.evaluate(request.state)
-        else:
-            answer = problem.linearise(request.evaluation)
+            return problem.evaluate(request.state)
+        return problem.linearise(request.evaluation)
+
+    return run_steps(solve_steps(problem, initial_state, settings, stop_check), answer)
 
 
 def solve_steps(

@@ -24,8 +24,8 @@ from fruitmap.completer.residual_block import (
     FitState,
     ResidualBlock,
     TermRows,
-    run_steps,
 )
+from fruitmap.completer.steps import run_steps
 from fruitmap.geometry import sim3, so3
 
 

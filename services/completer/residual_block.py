@@ -8,7 +8,7 @@ Jacobians of every block:
 1. `evaluate_steps(state)`: residuals and weights (rows without a Jacobian), as a generator
    that yields the object-frame points it needs SDF values of (under the state's latent) and
    receives them (`SdfRequests`), so that a caller may decode the requests of several fits in
-   one decoder call (fruitmap.completer.lockstep); `run_steps` answers them one by one;
+   one decoder call (fruitmap.completer.lockstep); `steps.run_steps` answers them one by one;
 2. `jacobian_points()`: the object-frame points of the last evaluation whose SDF gradient the
    rows need (rows of negligible sensitivity are left out), then `jacobian(samples)` with the
    decoder's values and gradients at those points.
@@ -18,7 +18,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Generator
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Protocol
 
 import numpy as np
 
@@ -30,17 +30,6 @@ POSE_DOF = 7
 SdfValues = Callable[[np.ndarray], np.ndarray]
 # Yields (n, 3) object-frame points, receives their (n,) SDF values, returns the term rows.
 SdfRequests = Generator[np.ndarray, np.ndarray, list["TermRows"]]
-
-
-def run_steps(steps: Generator[np.ndarray, np.ndarray, Any], sdf_values: SdfValues) -> Any:
-    """Answer each of a generator's point requests with `sdf_values`; return its result."""
-    values = None
-    while True:
-        try:
-            points = steps.send(values)
-        except StopIteration as done:
-            return done.value
-        values = sdf_values(points)
 
 
 @dataclass
