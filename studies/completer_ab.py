@@ -2,13 +2,15 @@
 
 Usage: .venv/bin/python studies/completer_ab.py --species sweet_pepper [--first-case 0]
        [--count 20] [--repeats 3] [--prior-a FILE] [--prior-b FILE]
-       [--params-a JSON] [--params-b JSON] [--threads 2]
+       [--params-a JSON] [--params-b JSON] [--threads 2] [--set hard]
+       [--jacobian-tolerance-a T] [--jacobian-tolerance-b T]
 
-Supports decisions 010 (latent weight), 011 (CPU sampling and LM stop), 012 (restarts) and
-018 (decoder size) in docs/decisions/. This host's speed drifts by up to 30 % within minutes,
-so two benchmark runs one after the other can differ more than the change under test. Here
-every case is completed A, B, A, B, ... (`--repeats` times each, in one process, wire-format
-input as in `fruitmap bench completer`); the drift hits both arms alike. Prints one markdown row
+Supports decisions 010 (latent weight), 011 (CPU sampling and LM stop), 012 (restarts), 018
+(decoder size) and 034 (Jacobian tolerance) in docs/decisions/. This host's speed drifts by up
+to 30 % within minutes, so two benchmark runs one after the other can differ more than the
+change under test. Here every case is completed A, B, A, B, ... (`--repeats` times each, in
+one process, wire-format input as in `fruitmap bench completer`); the drift hits both arms
+alike. Prints one markdown row
 per arm: median and mean time per fruit (each fruit's median over the repeats), the median of
 the per-case time ratios B / A, median LM iterations, and the mean (median) chamfer,
 F-score@5mm, E_rot and E_tran. Priors default to the shipped one; params are CompletionParams
@@ -27,6 +29,7 @@ import numpy as np
 def main() -> None:
     import torch
 
+    from fruitmap.completer import rendering
     from fruitmap.completer.parameters import CompletionParams
     from fruitmap.completer.pipeline import complete
     from fruitmap.evaluation.harness import score, wire_cases, with_params
@@ -41,6 +44,12 @@ def main() -> None:
     for arm in ("a", "b"):
         parser.add_argument(f"--prior-{arm}", help="prior name or file (default: shipped)")
         parser.add_argument(f"--params-{arm}", default="{}", help="CompletionParams overrides")
+        parser.add_argument(
+            f"--jacobian-tolerance-{arm}",
+            type=float,
+            help="rendering.JACOBIAN_TOLERANCE (not a request parameter; default: the module's)",
+        )
+    parser.add_argument("--set", dest="case_set", default="standard", help="standard or hard")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
 
@@ -48,10 +57,13 @@ def main() -> None:
     for arm in ("a", "b"):
         prior = load_prior(getattr(args, f"prior_{arm}") or args.species)
         arms[arm] = (prior, CompletionParams(**json.loads(getattr(args, f"params_{arm}"))))
-    cases = wire_cases(args.species, args.count, args.first_case)
+    cases = wire_cases(args.species, args.count, args.first_case, case_set=args.case_set)
+    default_tolerance = rendering.JACOBIAN_TOLERANCE
 
     def run(case, arm):
         prior, params = arms[arm]
+        tolerance = getattr(args, f"jacobian_tolerance_{arm}")
+        rendering.JACOBIAN_TOLERANCE = default_tolerance if tolerance is None else tolerance
         return complete(with_params(case.inp, params), prior)
 
     for arm in arms:  # untimed warm-up: lazy imports, caches, thread pools

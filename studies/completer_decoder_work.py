@@ -7,7 +7,7 @@ Usage: .venv/bin/python studies/completer_decoder_work.py --species sweet_pepper
 Supports decisions 030 (docs/decisions/030-sixteen-ray-samples.md), 031
 (docs/decisions/031-hypotheses-ranked-by-the-full-loss-not-adopted.md, run at commit 7546840,
 which had that option) and 034 (`jacobian T`: the renderer's Jacobian tolerance,
-rendering.JACOBIAN_TOLERANCE, default 1e-4). Completes the cases
+rendering.JACOBIAN_TOLERANCE). Completes the cases
 of `fruitmap bench completer` (wire-format input, as the benchmark completes them) on the three
 standard sets (first case 0, 1000, 2000) and the hard set, with each setting's overrides on top
 of the species' defaults, and prints one markdown row per (setting, set): median decoder points
@@ -62,6 +62,7 @@ def main() -> None:
     sets = [s for s in args.sets.split(",") if s] + (["scans"] if args.fruit_meshes else [])
     torch.set_num_threads(args.threads)
     prior = load_prior(args.species)
+    default_tolerance = rendering.JACOBIAN_TOLERANCE
     print(
         "| species | setting | set | decoder points (median) | fitted once: cases, points "
         "| median s | chamfer mm | F@5mm % | E_rot deg | E_tran mm |"
@@ -77,8 +78,8 @@ def main() -> None:
         complete(cases[0].inp, prior)  # warm-up
         for name in args.settings.split(";"):
             # "jacobian T": rendering.JACOBIAN_TOLERANCE = T (not a request parameter).
-            tolerance = float(name.split()[1]) if name.startswith("jacobian ") else 1e-4
-            rendering.JACOBIAN_TOLERANCE = tolerance
+            jacobian = name.startswith("jacobian ")
+            rendering.JACOBIAN_TOLERANCE = float(name.split()[1]) if jacobian else default_tolerance
             overrides = CompletionParams(**SETTINGS.get(name, {}))
             times, points, once, rows = [], [], [], []
             for case in cases:

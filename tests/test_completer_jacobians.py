@@ -7,6 +7,7 @@ import pytest
 import torch
 from completer_support import SphereMlpDecoder, look_at_camera, sphere_view
 
+from fruitmap.completer import rendering
 from fruitmap.completer.problem import CompletionProblem
 from fruitmap.completer.regulariser import LatentBlock
 from fruitmap.completer.rendering import RenderBlock, render, sample_rays
@@ -103,6 +104,24 @@ def test_traced_rendering_matches_decoding_every_sample() -> None:
     # Each skipped sample has o < e^-8 (3e-4): a few of them per ray.
     np.testing.assert_allclose(b.residuals, a.residuals, atol=2e-3)
     assert np.linalg.norm(b.jacobian - a.jacobian) <= 1e-3 * np.linalg.norm(a.jacobian)
+
+
+def test_the_default_jacobian_tolerance_keeps_the_jacobian_within_two_percent() -> None:
+    # Decision 034: samples whose derivative coefficient is below 1e-2 of the largest are left
+    # out of the Jacobian (not of the residuals).
+    rng = np.random.default_rng(3)
+    state = _state(rng)
+    exact = _problem(rng, state, "mask")
+    default = _problem(np.random.default_rng(3), state, "mask")
+    default.blocks[0].rays = exact.blocks[0].rays
+    default.blocks[0].set_sampling(state)
+    default.blocks[0].jacobian_tolerance = rendering.JACOBIAN_TOLERANCE
+    (a,) = exact.linearise(exact.evaluate(state)).terms
+    (b,) = default.linearise(default.evaluate(state)).terms
+    np.testing.assert_array_equal(b.residuals, a.residuals)
+    assert np.linalg.norm(b.jacobian - a.jacobian) <= 0.02 * np.linalg.norm(a.jacobian)
+    kept, every = len(default.blocks[0].jacobian_points()), len(exact.blocks[0].jacobian_points())
+    assert kept < 0.5 * every
 
 
 def test_render_derivatives_match_finite_differences_with_saturated_occupancy() -> None:

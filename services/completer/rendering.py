@@ -45,8 +45,9 @@ SKIP_SAFETY = 0.9
 # less than 1e-4 and the depth by less than 1e-4 of the sampling range.
 OPAQUE_TRANSMITTANCE = 1e-4
 # A sample's SDF Jacobian is decoded only where its derivative coefficient is at least this
-# share of the largest one of the evaluation (the default of RenderBlock's jacobian_tolerance).
-JACOBIAN_TOLERANCE = 1e-4
+# share of the largest one of the evaluation (the default of RenderBlock's jacobian_tolerance):
+# half the samples of 1e-4, 7-14 % less time at the same accuracy (decision 034).
+JACOBIAN_TOLERANCE = 1e-2
 
 
 @dataclass
