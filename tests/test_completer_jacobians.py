@@ -90,17 +90,25 @@ def test_jacobian_matches_finite_differences(term: str) -> None:
             assert block_error <= 1e-4, f"{term} columns {columns}: {block_error:.2e}"
 
 
-def test_traced_rendering_matches_decoding_every_sample() -> None:
+def _mask_rows_exact_and(**changes):
+    """The mask rows of the exact model and of a second block on the same rays and state with
+    `changes` set (its attributes, e.g. trace, jacobian_tolerance); and both blocks."""
     rng = np.random.default_rng(3)
     state = _state(rng)
     exact = _problem(rng, state, "mask")
-    traced = _problem(np.random.default_rng(3), state, "traced")
-    traced.blocks[0].rays = exact.blocks[0].rays
-    traced.blocks[0].set_sampling(state)
-    traced.blocks[0].trace = True
+    other = _problem(np.random.default_rng(3), state, "mask")
+    other.blocks[0].rays = exact.blocks[0].rays
+    other.blocks[0].set_sampling(state)
+    for name, value in changes.items():
+        setattr(other.blocks[0], name, value)
     (a,) = exact.linearise(exact.evaluate(state)).terms
-    (b,) = traced.linearise(traced.evaluate(state)).terms
-    assert traced.blocks[0].decoded_samples < 0.7 * exact.blocks[0].decoded_samples
+    (b,) = other.linearise(other.evaluate(state)).terms
+    return a, b, exact.blocks[0], other.blocks[0]
+
+
+def test_traced_rendering_matches_decoding_every_sample() -> None:
+    a, b, exact, traced = _mask_rows_exact_and(trace=True)
+    assert traced.decoded_samples < 0.7 * exact.decoded_samples
     # Each skipped sample has o < e^-8 (3e-4): a few of them per ray.
     np.testing.assert_allclose(b.residuals, a.residuals, atol=2e-3)
     assert np.linalg.norm(b.jacobian - a.jacobian) <= 1e-3 * np.linalg.norm(a.jacobian)
@@ -109,19 +117,10 @@ def test_traced_rendering_matches_decoding_every_sample() -> None:
 def test_the_default_jacobian_tolerance_keeps_the_jacobian_within_two_percent() -> None:
     # Decision 034: samples whose derivative coefficient is below 1e-2 of the largest are left
     # out of the Jacobian (not of the residuals).
-    rng = np.random.default_rng(3)
-    state = _state(rng)
-    exact = _problem(rng, state, "mask")
-    default = _problem(np.random.default_rng(3), state, "mask")
-    default.blocks[0].rays = exact.blocks[0].rays
-    default.blocks[0].set_sampling(state)
-    default.blocks[0].jacobian_tolerance = rendering.JACOBIAN_TOLERANCE
-    (a,) = exact.linearise(exact.evaluate(state)).terms
-    (b,) = default.linearise(default.evaluate(state)).terms
+    a, b, exact, default = _mask_rows_exact_and(jacobian_tolerance=rendering.JACOBIAN_TOLERANCE)
     np.testing.assert_array_equal(b.residuals, a.residuals)
     assert np.linalg.norm(b.jacobian - a.jacobian) <= 0.02 * np.linalg.norm(a.jacobian)
-    kept, every = len(default.blocks[0].jacobian_points()), len(exact.blocks[0].jacobian_points())
-    assert kept < 0.5 * every
+    assert len(default.jacobian_points()) < 0.5 * len(exact.jacobian_points())
 
 
 def test_render_derivatives_match_finite_differences_with_saturated_occupancy() -> None:
