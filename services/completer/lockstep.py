@@ -2,14 +2,15 @@
 
 The restarts and the rotation hypotheses fit the same problem from several starts. Run one
 after the other, each fit's sphere tracing makes a dozen small decoder calls per evaluation
-(a few hundred points each), where the decoder's per-call cost and its small-batch rate are
-most of the time. Here every fit is a `lm.solve_steps` generator; at each round the driver
-collects the pending requests of all fits: the evaluations are traced together, one decoder
-call per tracing step for every fit's rays at once (each point with its own fit's latent:
-SdfDecoder.bind with several latents), and the linearisations are one Jacobian call. Each fit
-keeps its own state, damping and stopping, and its own copy of the residual blocks (their ray
-samples follow its own centre), so the results are those of the fits run one by one up to the
-decoder's float rounding in a differently sized batch.
+(a few hundred points each). Here every fit is a `lm.solve_steps` generator; at each round
+the driver collects the pending requests of all fits: the evaluations are traced together,
+one decoder call per tracing step for every fit's rays at once (each point with its own fit's
+latent: SdfDecoder.bind with several latents), and the linearisations are one Jacobian call.
+Each fit keeps its own state, damping and stopping, and its own copy of the residual blocks
+(their ray samples follow its own centre), so the results are those of the fits run one by
+one up to the decoder's float rounding in a differently sized batch. On a 2-core CPU this
+halves the calls but saves only 0-7 % of the time: the decoder's per-point arithmetic, not
+its per-call cost, is what a fit pays for there (decision 033).
 """
 
 from __future__ import annotations
@@ -101,7 +102,6 @@ def _evaluate_together(
                 requests[index] = steps[index].send(answers[index])
             except StopIteration as finished:
                 done[index] = finished.value
-                requests[index] = None
                 waiting.discard(index)
         if not waiting:
             break
