@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 import trimesh
@@ -125,13 +127,14 @@ def _lobe_count(mesh: trimesh.Trimesh) -> int:
 
 
 def test_pepper_lobe_count_matches_params():
+    # One slice cannot always tell a narrow lobe or a shallow crease (16 of these 20 match).
     counts = []
-    for seed in SEEDS[:10]:
+    for seed in SEEDS:
         n_lobes = sweet_pepper_params(seed).n_lobes
         assert n_lobes in (3, 4)
         counts.append((_lobe_count(generate_sweet_pepper(seed)), n_lobes))
     matched = sum(found == wanted for found, wanted in counts)
-    assert matched >= 8, counts
+    assert matched >= 0.75 * len(counts), counts
     assert {wanted for _, wanted in counts} == {3, 4}
 
 
@@ -139,3 +142,88 @@ def test_unknown_species_is_not_found():
     with pytest.raises(NotFoundError) as error:
         generate_fruit("banana", 0)
     assert error.value.reason == "UNKNOWN_SPECIES"
+
+
+# The variety of real fruit (second random stream): each feature at its largest, and all at once,
+# against the same fruit without any of it.
+def _smallest_lobe(p):
+    spacing = 2.0 * np.pi / p.n_lobes
+    angles = np.array(p.lobe_angles_rad)
+    angles[-1] += 0.2 * spacing
+    angles[1] -= 0.2 * spacing
+    sizes = (0.88 * 0.92, *p.lobe_sizes[1:])
+    return {"small_lobe": 0, "lobe_angles_rad": tuple(angles), "lobe_sizes": sizes}
+
+
+PEPPER_NONE = {
+    "small_lobe": -1,
+    "shoulder_tilt": 0.0,
+    "cavity_offset_rad": 0.0,
+    "blossom_point": 0.0,
+}
+PEPPER_EXTREMES = {
+    "small lobe": _smallest_lobe,
+    "tilted shoulders": lambda p: {"shoulder_tilt": 0.2},
+    "stem off the axis": lambda p: {"cavity_offset_rad": 0.12},
+    "pointed blossom end": lambda p: {"blossom_point": 0.3},
+}
+STRAWBERRY_NONE = {"neck_depth": 0.0, "shoulder_tilt": 0.0}
+STRAWBERRY_EXTREMES = {
+    "long conic": lambda p: {"aspect": 1.2 * 1.3},
+    "wedged": lambda p: {"flatness": 0.75 * 0.8},
+    "neck": lambda p: {"neck_depth": 0.12},
+    "tilted shoulders": lambda p: {"shoulder_tilt": 0.15},
+}
+
+
+def _extreme_meshes(species: str):
+    """(label, seed, mesh, the mesh without the variety) for every extreme, and all together."""
+    from fruitmap.shapes.strawberry import strawberry_from_params, strawberry_params
+    from fruitmap.shapes.sweet_pepper import sweet_pepper_from_params
+
+    if species == "sweet_pepper":
+        params_of, build = sweet_pepper_params, sweet_pepper_from_params
+        none, extremes = PEPPER_NONE, PEPPER_EXTREMES
+    else:
+        params_of, build = strawberry_params, strawberry_from_params
+        none, extremes = STRAWBERRY_NONE, STRAWBERRY_EXTREMES
+    for seed in SEEDS[:4]:
+        base = dataclasses.replace(params_of(seed), **none)
+        combined = {k: v for change in extremes.values() for k, v in change(base).items()}
+        for label, change in [*((k, f(base)) for k, f in extremes.items()), ("all", combined)]:
+            yield label, seed, build(dataclasses.replace(base, **change)), build(base)
+
+
+@pytest.mark.parametrize("species", SPECIES)
+def test_variety_at_its_extremes_stays_closed_and_in_the_object_frame(species):
+    info = species_info(species)
+    for label, seed, mesh, unchanged in _extreme_meshes(species):
+        where = (species, label, seed)
+        assert mesh.is_watertight and mesh.is_winding_consistent and mesh.volume > 0.0, where
+        assert np.allclose(mesh.bounds.mean(axis=0), 0.0, atol=1e-12), where
+        assert np.isclose(mesh.extents[2], unchanged.extents[2]), where
+        assert np.linalg.norm(mesh.vertices, axis=1).max() < info.radius_bound_m, where
+        # Each change does change the shape.
+        assert np.abs(mesh.vertices - unchanged.vertices).max() > 1e-3 * mesh.extents[2], where
+        # The wide end stays at +z.
+        h = mesh.extents[2]
+        assert _slice_area(mesh, 0.25 * h) > _slice_area(mesh, -0.25 * h), where
+
+
+def test_variety_is_drawn_for_a_share_of_the_fruits():
+    from fruitmap.shapes.strawberry import strawberry_params
+
+    seeds = range(TRAINING_SEEDS.start, TRAINING_SEEDS.start + 200)
+    peppers = [sweet_pepper_params(s) for s in seeds]
+    berries = [strawberry_params(s) for s in seeds]
+    shares = {
+        "small lobe": np.mean([p.small_lobe >= 0 for p in peppers]),
+        "pointed": np.mean([p.blossom_point > 0.0 for p in peppers]),
+        "pepper tilt": np.mean([p.shoulder_tilt > 0.05 for p in peppers]),
+        "stem off the axis": np.mean([p.cavity_offset_rad > 0.03 for p in peppers]),
+        "neck": np.mean([b.neck_depth > 0.0 for b in berries]),
+        "long conic": np.mean([b.aspect > 1.2 for b in berries]),
+        "strawberry tilt": np.mean([b.shoulder_tilt > 0.04 for b in berries]),
+    }
+    for name, share in shares.items():
+        assert 0.1 < share < 0.9, (name, share)

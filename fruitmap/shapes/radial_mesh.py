@@ -6,8 +6,9 @@ oriented by construction:
 1. a star-shaped surface r(d) > 0 over the unit directions d of an icosphere (a positive radius
    per direction cannot self-intersect, and keeps the sphere's faces and their orientation);
 2. smooth maps of R^3 that are injective with a positive Jacobian (anisotropic scale, a taper
-   that scales x, y by a positive function of z, a bow that shifts x, y by a function of z): an
-   embedded surface stays embedded and keeps its orientation;
+   that scales x, y by a positive function of z, a bow that shifts x, y by a function of z, a
+   tilt that shifts z monotonically on each vertical line): an embedded surface stays embedded
+   and keeps its orientation;
 3. a uniform scale to the target height and a shift that puts the bounding-box centre at the
    origin (the object frame of the design brief).
 """
@@ -115,6 +116,24 @@ def taper_xy(vertices: np.ndarray, scale_of_z: Callable[[np.ndarray], np.ndarray
         raise ValueError("taper scale must stay positive")
     out = vertices.copy()
     out[:, :2] *= scale[:, None]
+    return out
+
+
+def tilt_top(vertices: np.ndarray, amount: float, angle_rad: float) -> np.ndarray:
+    """Shoulders at different heights: z += `amount` u w(z), u the distance along the in-plane
+    direction `angle_rad`, w = clip(z, 0, 1)^2 (nothing below the middle of the unit shape).
+
+    x and y are kept and z moves monotonically on every vertical line while 1 + amount u w'(z) > 0
+    (|u| <= ~1 and w' <= 2 in the unit shape, so for amount < 0.5), hence a bijection with a
+    positive Jacobian. Points on the axis (u = 0), the stem among them, do not move.
+    """
+    z = vertices[:, 2]
+    u = vertices[:, 0] * np.cos(angle_rad) + vertices[:, 1] * np.sin(angle_rad)
+    slope = 2.0 * np.clip(z, 0.0, 1.0) * amount * u
+    if np.any(1.0 + slope <= 0.0):
+        raise ValueError("shoulder tilt too large for this shape")
+    out = vertices.copy()
+    out[:, 2] += amount * u * np.clip(z, 0.0, 1.0) ** 2
     return out
 
 

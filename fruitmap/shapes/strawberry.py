@@ -6,6 +6,11 @@ from full width at the shoulders (+z, calyx end) to a blunt or sharp tip (-z), w
 calyx dimple on the axis at the top, an optional groove down one side (two shoulders: the heart
 shape), low-frequency irregularity and a slight bend. No calyx leaves are modelled: the top of the
 bounding box is the shoulders.
+
+The variety of real strawberries beyond that (the UPOV guideline's shapes: long conic and
+wedged fruit, a neck below the calyx that moves the widest part down, as in biconic fruit, and
+shoulders at different heights) is drawn from a second random stream per seed, so the
+parameters of the first stream stay what they were.
 """
 
 from __future__ import annotations
@@ -37,16 +42,36 @@ class StrawberryParams(radial_mesh.Irregularity):
     # Heart shape: relative depth of a groove running down from the calyx on one side.
     heart_depth: float
     heart_angle_rad: float
+    # Narrower band just below the calyx (relative depth; 0 = none): the widest part moves down.
+    neck_depth: float
+    # One shoulder higher than the other (`radial_mesh.tilt_top`).
+    shoulder_tilt: float
+    shoulder_tilt_angle_rad: float
 
 
 def strawberry_params(seed: int) -> StrawberryParams:
     """Draw the parameters of strawberry `seed` (deterministic)."""
     rng = np.random.default_rng([seed, 0x57A7])
     heart = rng.uniform() < 0.35
+    height_m = rng.uniform(0.022, 0.048)
+    aspect = rng.uniform(0.75, 1.2)
+    flatness = rng.uniform(0.75, 1.0)
+    variety = np.random.default_rng([seed, 0x57A7, 1])
+    # Long conic fruit (a quarter) and strongly wedged ones (a fifth).
+    if variety.uniform() < 0.25:
+        aspect *= variety.uniform(1.1, 1.3)
+    if variety.uniform() < 0.2:
+        flatness *= variety.uniform(0.8, 0.92)
+    neck = variety.uniform() < 0.4
+    variety_fields = dict(
+        neck_depth=float(variety.uniform(0.04, 0.12)) if neck else 0.0,
+        shoulder_tilt=float(variety.uniform(0.0, 0.15)),
+        shoulder_tilt_angle_rad=float(variety.uniform(0.0, 2.0 * np.pi)),
+    )
     return StrawberryParams(
-        height_m=float(rng.uniform(0.022, 0.048)),
-        aspect=float(rng.uniform(0.75, 1.2)),
-        flatness=float(rng.uniform(0.75, 1.0)),
+        height_m=float(height_m),
+        aspect=float(aspect),
+        flatness=float(flatness),
         flat_angle_rad=float(rng.uniform(0.0, np.pi)),
         tip_width=float(rng.uniform(0.05, 0.4)),
         taper_exponent=float(rng.uniform(0.35, 0.8)),
@@ -55,6 +80,7 @@ def strawberry_params(seed: int) -> StrawberryParams:
         heart_depth=float(rng.uniform(0.05, 0.12)) if heart else 0.0,
         heart_angle_rad=float(rng.uniform(0.0, 2.0 * np.pi)),
         **radial_mesh.draw_irregularity(rng, noise_range=(0.02, 0.045), bend_range=(0.0, 0.12)),
+        **variety_fields,
     )
 
 
@@ -86,13 +112,18 @@ def strawberry_from_params(p: StrawberryParams) -> trimesh.Trimesh:
     R = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
     scale = np.diag([1.0 / p.aspect, p.flatness / p.aspect, 1.0])
     vertices = vertices @ (R @ scale @ R.T).T
-    # Full width at the top, narrowing to the tip; an exponent < 1 keeps the sides convex.
+    # Full width at the top, narrowing to the tip; an exponent < 1 keeps the sides convex. The
+    # neck narrows a band just below the calyx (the unit shape's top is near z = 1).
     vertices = radial_mesh.taper_xy(
         vertices,
         lambda z: (
-            p.tip_width
-            + (1.0 - p.tip_width) * np.clip((z + 1.0) / 2.0, 0.0, 1.0) ** p.taper_exponent
+            (
+                p.tip_width
+                + (1.0 - p.tip_width) * np.clip((z + 1.0) / 2.0, 0.0, 1.0) ** p.taper_exponent
+            )
+            * (1.0 - p.neck_depth * np.exp(-0.5 * ((z - 0.8) / 0.15) ** 2))
         ),
     )
+    vertices = radial_mesh.tilt_top(vertices, p.shoulder_tilt, p.shoulder_tilt_angle_rad)
     vertices = radial_mesh.bow(vertices, p.bend, p.bend_angle_rad)
     return radial_mesh.finish_mesh(vertices, p.height_m)

@@ -6,6 +6,11 @@ by one bump per lobe (each lobe with its own size and angle jitter), pulled in o
 top (stem cavity, the peduncle end, +z) and a little at the bottom (blossom end), roughened by
 low-frequency noise, then squeezed to the sampled width/height ratio, tapered towards the bottom
 and bent slightly sideways. No peduncle stub: the top of the bounding box is the lobe shoulders.
+
+The variety of real peppers beyond that (one lobe often smaller, shoulders at different heights,
+the stem set off the axis, pointed blossom ends of triangular and Romano types; the UPOV
+guideline's shapes in longitudinal section) is drawn from a second random stream per seed, so the
+parameters of the first stream, and the shapes they gave before, stay what they were.
 """
 
 from __future__ import annotations
@@ -44,6 +49,16 @@ class SweetPepperParams(radial_mesh.Irregularity):
     taper: float
     # Cross-section ellipticity (x / y).
     ellipticity: float
+    # Which lobe was drawn smaller (already in `lobe_angles_rad` and `lobe_sizes`), -1 if none.
+    small_lobe: int
+    # One shoulder higher than the other (`radial_mesh.tilt_top`).
+    shoulder_tilt: float
+    shoulder_tilt_angle_rad: float
+    # The stem cavity's centre, tilted from +z by `cavity_offset_rad` towards an azimuth.
+    cavity_offset_rad: float
+    cavity_offset_angle_rad: float
+    # A rounded point at the blossom end (0 = none; triangular and Romano types).
+    blossom_point: float
 
 
 def sweet_pepper_params(seed: int) -> SweetPepperParams:
@@ -59,13 +74,14 @@ def sweet_pepper_params(seed: int) -> SweetPepperParams:
     height_m = rng.uniform(0.062, 0.118)
     # Keep the body at least MIN_WIDTH_M wide: narrower would be a chilli, not a sweet pepper.
     aspect = min(aspect, height_m / MIN_WIDTH_M)
-    return SweetPepperParams(
+    # The first stream's draws, in the order they always had.
+    blockiness = rng.uniform(2.3, 3.6) - 0.6 * elongation
+    lobe_sizes = rng.uniform(0.88, 1.12, n_lobes)
+    first = dict(
         height_m=float(height_m),
         n_lobes=n_lobes,
         aspect=float(aspect),
-        blockiness=float(rng.uniform(2.3, 3.6) - 0.6 * elongation),
-        lobe_angles_rad=tuple(float(a) for a in angles),
-        lobe_sizes=tuple(float(s) for s in rng.uniform(0.88, 1.12, n_lobes)),
+        blockiness=float(blockiness),
         groove_depth=float(rng.uniform(0.08, 0.16)),
         groove_sharpness=float(rng.uniform(8.0, 20.0)),
         cavity_depth=float(rng.uniform(0.25, 0.4)),
@@ -76,6 +92,31 @@ def sweet_pepper_params(seed: int) -> SweetPepperParams:
         **radial_mesh.draw_irregularity(
             rng, noise_range=(0.012, 0.03), bend_range=(0.0, 0.05 + 0.12 * elongation)
         ),
+    )
+    variety = np.random.default_rng([seed, 0x5EE7, 1])
+    small_lobe = int(variety.integers(n_lobes)) if variety.uniform() < 0.5 else -1
+    if small_lobe >= 0:
+        # A smaller lobe is narrower (its neighbours turn towards it, so the creases either side
+        # close in) and a little less full.
+        shift = variety.uniform(0.1, 0.2) * spacing
+        angles[(small_lobe - 1) % n_lobes] += shift
+        angles[(small_lobe + 1) % n_lobes] -= shift
+        lobe_sizes[small_lobe] *= variety.uniform(0.92, 0.97)
+    # Pointed blossom ends belong mostly to the longer types.
+    pointed = variety.uniform() < 0.15 + 0.5 * elongation
+    blossom_point = variety.uniform(0.1, 0.3) if pointed else 0.0
+    # The point lengthens the unit shape's lower half by about its size: keep the width.
+    first["aspect"] = float(min(aspect, height_m / (MIN_WIDTH_M * (1.0 + 0.5 * blossom_point))))
+    return SweetPepperParams(
+        **first,
+        lobe_angles_rad=tuple(float(a) for a in angles),
+        lobe_sizes=tuple(float(s) for s in lobe_sizes),
+        small_lobe=small_lobe,
+        shoulder_tilt=float(variety.uniform(0.0, 0.2)),
+        shoulder_tilt_angle_rad=float(variety.uniform(0.0, 2.0 * np.pi)),
+        cavity_offset_rad=float(variety.uniform(0.0, 0.12)),
+        cavity_offset_angle_rad=float(variety.uniform(0.0, 2.0 * np.pi)),
+        blossom_point=float(blossom_point),
     )
 
 
@@ -109,8 +150,21 @@ def _radius(directions: np.ndarray, p: SweetPepperParams) -> np.ndarray:
     lobe_weight = rho * (1.0 + 0.4 * np.clip(-dz, 0.0, 1.0))
     radius *= 1.0 - p.groove_depth * _groove_field(phi, p) * lobe_weight
     radius *= 1.0 + _lobe_size_field(phi, p) * lobe_weight
-    radius *= 1.0 - p.cavity_depth * np.exp(-0.5 * (theta / p.cavity_width_rad) ** 2)
-    radius *= 1.0 - p.blossom_dimple_depth * np.exp(-0.5 * ((np.pi - theta) / 0.35) ** 2)
+    s = np.sin(p.cavity_offset_rad)
+    cavity_axis = np.array(
+        [
+            s * np.cos(p.cavity_offset_angle_rad),
+            s * np.sin(p.cavity_offset_angle_rad),
+            np.cos(p.cavity_offset_rad),
+        ]
+    )
+    from_cavity = np.arccos(np.clip(directions @ cavity_axis, -1.0, 1.0))
+    radius *= 1.0 - p.cavity_depth * np.exp(-0.5 * (from_cavity / p.cavity_width_rad) ** 2)
+    from_blossom = np.pi - theta
+    # A pointed end keeps only a trace of the dimple at its tip.
+    dimple = p.blossom_dimple_depth * (1.0 - 0.7 * (p.blossom_point > 0.0))
+    radius *= 1.0 - dimple * np.exp(-0.5 * (from_blossom / 0.35) ** 2)
+    radius *= 1.0 + p.blossom_point * np.exp(-0.5 * (from_blossom / 0.6) ** 2)
     return radial_mesh.irregular(
         radius, directions, seed=p.noise_seed, amplitude=p.noise_amplitude, max_frequency=2.5
     )
@@ -125,6 +179,7 @@ def sweet_pepper_from_params(p: SweetPepperParams) -> trimesh.Trimesh:
     vertices = radial_mesh.taper_xy(
         vertices, lambda z: p.taper + (1.0 - p.taper) * np.clip(0.5 * (z + 1.0), 0.0, 1.0) ** 0.8
     )
+    vertices = radial_mesh.tilt_top(vertices, p.shoulder_tilt, p.shoulder_tilt_angle_rad)
     vertices = radial_mesh.bow(vertices, p.bend, p.bend_angle_rad)
     return radial_mesh.finish_mesh(vertices, p.height_m)
 
