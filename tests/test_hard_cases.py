@@ -85,3 +85,13 @@ def test_the_table_bins_by_the_share_seen():
     table = visibility_table(runs)
     assert "| strawberry | full | 3.00 / 50.0 / 2.0 (2) | - | 1.00 / 50.0 / 2.0 (1) |" in table
     assert "| strawberry | convex_hull | 6.00 / 50.0 (1) | - | - |" in table
+
+
+def test_a_case_always_gives_a_request_worth_of_points():
+    # Case 0 of the 20-case strawberry hard set: the arrangement nearest its 6 % target shows
+    # the fruit with 37 fused points, fewer than a completer accepts; the case draws on.
+    from fruitmap.completer.request_codec import MIN_POINTS
+
+    case = make_case("strawberry", 0, 20, case_set="hard")
+    assert len(case.inp.points_world) >= MIN_POINTS
+    assert case.visibility < 0.2

@@ -300,7 +300,20 @@ def make_case(
     low, high = HARD_VISIBILITY_RANGE if hard else VISIBILITY_RANGE
     goal = low + (high - low) * ((index + 0.5) / count)
     fruit_only = _scene(fruit, [], None)
-    attempts = []
+    K = np.array([[FOCAL_PX, 0.0, IMAGE_WIDTH / 2], [0.0, FOCAL_PX, IMAGE_HEIGHT / 2], [0, 0, 1.0]])
+    from fruitmap.completer.request_codec import MIN_POINTS
+
+    def shown(attempt):
+        """(scene, eyes, views) of an arrangement whose views give a request's worth of points
+        (a completer refuses fewer than MIN_POINTS), else None."""
+        eyes, background, leaves, _ = attempt
+        scene = _scene(fruit, leaves, background)
+        observed = _observed_views(scene, eyes, centre, radius_m, K, rng)
+        if observed and len(fused_points(observed)) >= MIN_POINTS:
+            return scene, eyes, observed
+        return None
+
+    attempts, chosen = [], None
     for _attempt in range(60):
         if hard:
             eyes, towards_camera = _camera_travel(rng, species, centre, views)
@@ -318,17 +331,21 @@ def make_case(
             measure = _unoccluded(scene, fruit_only, samples, eyes)
         attempts.append((eyes, background, leaves, measure))
         if abs(measure - goal) < 0.04:
-            break
-    # The attempt nearest the goal (the first of equals) whose views show the fruit at all.
-    attempts.sort(key=lambda attempt: abs(attempt[3] - goal))
-    K = np.array([[FOCAL_PX, 0.0, IMAGE_WIDTH / 2], [0.0, FOCAL_PX, IMAGE_HEIGHT / 2], [0, 0, 1.0]])
-    for eyes, background, leaves, _ in attempts:
-        scene = _scene(fruit, leaves, background)
-        observed = _observed_views(scene, eyes, centre, radius_m, K, rng)
-        if observed:
-            break
-    else:
-        raise RuntimeError(f"case {index} of {species}: no arrangement shows the fruit")
+            chosen = shown(attempts[-1])
+            if chosen is not None:
+                break
+    if chosen is None:
+        # None close enough: the attempt nearest the goal (the first of equals) that shows it.
+        attempts.sort(key=lambda attempt: abs(attempt[3] - goal))
+        for attempt in attempts:
+            chosen = shown(attempt)
+            if chosen is not None:
+                break
+        else:
+            raise RuntimeError(
+                f"case {index} of {species}: no arrangement shows {MIN_POINTS} points of the fruit"
+            )
+    scene, eyes, observed = chosen
     visibility = _visibility(scene, samples, eyes)
     unoccluded = _unoccluded(scene, fruit_only, samples, eyes)
     return PartialFruitCase(
