@@ -4,6 +4,7 @@ Usage: .venv/bin/python studies/completer_ab.py --species sweet_pepper [--first-
        [--count 20] [--repeats 3] [--prior-a FILE] [--prior-b FILE]
        [--params-a JSON] [--params-b JSON] [--threads 2] [--set hard]
        [--jacobian-tolerance-a T] [--jacobian-tolerance-b T]
+       [--fruit-meshes DIR [--mesh-scale S]]
 
 Supports decisions 010 (latent weight), 011 (CPU sampling and LM stop), 012 (restarts), 018
 (decoder size) and 034 (Jacobian tolerance) in docs/decisions/. This host's speed drifts by up
@@ -33,6 +34,7 @@ def main() -> None:
     from fruitmap.completer.parameters import CompletionParams
     from fruitmap.completer.pipeline import complete
     from fruitmap.evaluation.harness import score, wire_cases, with_params
+    from fruitmap.evaluation.partial_fruit_cases import given_shapes
     from fruitmap.priors.prior import load_prior
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -50,6 +52,8 @@ def main() -> None:
             help="rendering.JACOBIAN_TOLERANCE (not a request parameter; default: the module's)",
         )
     parser.add_argument("--set", dest="case_set", default="standard", help="standard or hard")
+    parser.add_argument("--fruit-meshes", help="true shapes from this folder (imported scans)")
+    parser.add_argument("--mesh-scale", type=float, default=1.0)
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
 
@@ -57,7 +61,8 @@ def main() -> None:
     for arm in ("a", "b"):
         prior = load_prior(getattr(args, f"prior_{arm}") or args.species)
         arms[arm] = (prior, CompletionParams(**json.loads(getattr(args, f"params_{arm}"))))
-    cases = wire_cases(args.species, args.count, args.first_case, case_set=args.case_set)
+    shapes = given_shapes(args.fruit_meshes, args.mesh_scale) if args.fruit_meshes else None
+    cases = wire_cases(args.species, args.count, args.first_case, shapes, case_set=args.case_set)
     default_tolerance = rendering.JACOBIAN_TOLERANCE
 
     def run(case, arm):

@@ -146,3 +146,32 @@ def test_prior_eval_command_fits_a_held_out_strawberry(tmp_path, capsys):
     assert result["count"] == 1 and result["seeds"] == "1000000..1000000"
     assert result["mean"]["chamfer_mm"] < 1.0 and result["mean"]["fscore"] > 0.97
     assert "chamfer (mm)" in capsys.readouterr().out
+
+
+def test_prior_eval_command_scales_scans(tmp_path):
+    import json
+    from pathlib import Path
+
+    from fruitmap.cli.main import main
+
+    scans = Path(__file__).resolve().parents[1] / "data" / "scans"
+
+    def run(scale: str) -> dict:
+        out = tmp_path / f"eval-{scale}.json"
+        args = ["prior", "eval", "strawberry", "--meshes", str(scans)]
+        args += ["--include", "*plum*", "--mesh-scale", scale, "--surface-only", "--threads", "1"]
+        assert main([*args, "--json", str(out)]) == 0
+        return json.loads(out.read_text())
+
+    half = run("0.5")
+    assert half["count"] == 1 and "scaled by 0.5" in half["what"]
+    # The YCB plum is 53-57 mm across; halved it is strawberry-sized.
+    assert 25.0 < half["shapes"][0]["true_diameter_mm"] < 30.0
+
+
+@pytest.mark.parametrize("extra", [["--mesh-scale", "0"], ["--count", "1", "--mesh-scale", "2"]])
+def test_prior_eval_command_rejects_a_bad_mesh_scale(extra, capsys):
+    from fruitmap.cli.main import main
+
+    assert main(["prior", "eval", "strawberry", *extra]) == 1
+    assert "BAD_ARG" in capsys.readouterr().err

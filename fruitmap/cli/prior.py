@@ -101,6 +101,13 @@ def register(subparsers) -> None:
     evaluate.add_argument("--meshes", metavar="DIR", help="fit these meshes instead (scans)")
     _add_mesh_filters(evaluate)
     evaluate.add_argument(
+        "--mesh-scale",
+        type=float,
+        default=1.0,
+        metavar="S",
+        help="scale the meshes by S about their centre (e.g. 0.5: fruit scans to strawberry size)",
+    )
+    evaluate.add_argument(
         "--surface-only", action="store_true", help="fit to surface points only (no SDF samples)"
     )
     evaluate.add_argument("--threads", type=int, default=2)
@@ -371,14 +378,23 @@ def run_eval(args) -> int:
     torch.set_num_threads(args.threads)
     prior = load_prior(args.prior, device=args.device)
     protocol = FitProtocol(surface_only=args.surface_only)
+    if not args.mesh_scale > 0.0:
+        raise InvalidArgumentError("--mesh-scale must be > 0", reason="BAD_ARG")
     if args.meshes:
         from fruitmap.shapes.scan_import import import_scan
 
         paths = _mesh_files(args)
         meshes = [import_scan(p, units=args.units, up_axis=args.up_axis) for p in paths]
+        for mesh in meshes:
+            # The object frame's origin is the box centre, so this keeps the frame.
+            mesh.apply_scale(args.mesh_scale)
         result = evaluate_meshes(prior, meshes, [p.name for p in paths], protocol)
-        result["what"] = f"meshes from {args.meshes}"
+        result["what"] = f"meshes from {args.meshes}" + (
+            f", scaled by {args.mesh_scale:g}" if args.mesh_scale != 1.0 else ""
+        )
     else:
+        if args.mesh_scale != 1.0:
+            raise InvalidArgumentError("--mesh-scale applies to --meshes only", reason="BAD_ARG")
         if args.count < 1:
             raise InvalidArgumentError("--count must be >= 1", reason="BAD_ARG")
         result = evaluate_held_out(prior, args.count, args.seed_offset, protocol)
