@@ -9,8 +9,8 @@ bounding box is the shoulders.
 
 The variety of real strawberries beyond that (the UPOV guideline's shapes: long conic and
 wedged fruit, a neck below the calyx that moves the widest part down, as in biconic fruit, and
-shoulders at different heights) is drawn from a second random stream per seed, so the
-parameters of the first stream stay what they were.
+shoulders at different heights) is drawn from a second random stream per seed, so the first
+stream's draws keep their values (the variety only lengthens or flattens some of them).
 """
 
 from __future__ import annotations

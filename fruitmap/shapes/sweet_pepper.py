@@ -10,7 +10,8 @@ and bent slightly sideways. No peduncle stub: the top of the bounding box is the
 The variety of real peppers beyond that (one lobe often smaller, shoulders at different heights,
 the stem set off the axis, pointed blossom ends of triangular and Romano types; the UPOV
 guideline's shapes in longitudinal section) is drawn from a second random stream per seed, so the
-parameters of the first stream, and the shapes they gave before, stay what they were.
+first stream's draws keep their values (the variety only adjusts a smaller lobe's angles and
+size, and caps a pointed pepper's aspect to keep its width).
 """
 
 from __future__ import annotations
@@ -150,11 +151,11 @@ def _radius(directions: np.ndarray, p: SweetPepperParams) -> np.ndarray:
     lobe_weight = rho * (1.0 + 0.4 * np.clip(-dz, 0.0, 1.0))
     radius *= 1.0 - p.groove_depth * _groove_field(phi, p) * lobe_weight
     radius *= 1.0 + _lobe_size_field(phi, p) * lobe_weight
-    s = np.sin(p.cavity_offset_rad)
+    sin_offset = np.sin(p.cavity_offset_rad)
     cavity_axis = np.array(
         [
-            s * np.cos(p.cavity_offset_angle_rad),
-            s * np.sin(p.cavity_offset_angle_rad),
+            sin_offset * np.cos(p.cavity_offset_angle_rad),
+            sin_offset * np.sin(p.cavity_offset_angle_rad),
             np.cos(p.cavity_offset_rad),
         ]
     )
