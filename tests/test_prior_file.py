@@ -155,15 +155,11 @@ def test_prior_eval_command_scales_scans(tmp_path):
     from fruitmap.cli.main import main
 
     scans = Path(__file__).resolve().parents[1] / "data" / "scans"
-
-    def run(scale: str) -> dict:
-        out = tmp_path / f"eval-{scale}.json"
-        args = ["prior", "eval", "strawberry", "--meshes", str(scans)]
-        args += ["--include", "*plum*", "--mesh-scale", scale, "--surface-only", "--threads", "1"]
-        assert main([*args, "--json", str(out)]) == 0
-        return json.loads(out.read_text())
-
-    half = run("0.5")
+    out = tmp_path / "eval.json"
+    args = ["prior", "eval", "strawberry", "--meshes", str(scans)]
+    args += ["--include", "*plum*", "--mesh-scale", "0.5", "--surface-only", "--threads", "1"]
+    assert main([*args, "--json", str(out)]) == 0
+    half = json.loads(out.read_text())
     assert half["count"] == 1 and "scaled by 0.5" in half["what"]
     # The YCB plum is 53-57 mm across; halved it is strawberry-sized.
     assert 25.0 < half["shapes"][0]["true_diameter_mm"] < 30.0

@@ -189,9 +189,10 @@ def _extreme_meshes(species: str):
         none, extremes = STRAWBERRY_NONE, STRAWBERRY_EXTREMES
     for seed in SEEDS[:4]:
         base = dataclasses.replace(params_of(seed), **none)
+        unchanged = build(base)
         combined = {k: v for change in extremes.values() for k, v in change(base).items()}
         for label, change in [*((k, f(base)) for k, f in extremes.items()), ("all", combined)]:
-            yield label, seed, build(dataclasses.replace(base, **change)), build(base)
+            yield label, seed, build(dataclasses.replace(base, **change)), unchanged
 
 
 @pytest.mark.parametrize("species", SPECIES)

@@ -277,6 +277,7 @@ def make_case(
     `views` cameras on the arc; `target` is the measure spread over 30-90 %: "visibility" or
     "unoccluded" (see the module docstring). `case_set` "hard": large leaves, a short stretch
     of travel, 5-60 % seen (HARD_* above)."""
+    from fruitmap.completer.request_codec import MIN_POINTS
     from fruitmap.evaluation.metrics import sample_surface
     from fruitmap.shapes.procedural import generate_fruit
 
@@ -301,16 +302,16 @@ def make_case(
     goal = low + (high - low) * ((index + 0.5) / count)
     fruit_only = _scene(fruit, [], None)
     K = np.array([[FOCAL_PX, 0.0, IMAGE_WIDTH / 2], [0.0, FOCAL_PX, IMAGE_HEIGHT / 2], [0, 0, 1.0]])
-    from fruitmap.completer.request_codec import MIN_POINTS
 
     def shown(attempt):
-        """(scene, eyes, views) of an arrangement whose views give a request's worth of points
-        (a completer refuses fewer than MIN_POINTS), else None."""
+        """(scene, eyes, views, fused points) of an arrangement whose views give a request's
+        worth of points (a completer refuses fewer than MIN_POINTS), else None."""
         eyes, background, leaves, _ = attempt
         scene = _scene(fruit, leaves, background)
         observed = _observed_views(scene, eyes, centre, radius_m, K, rng)
-        if observed and len(fused_points(observed)) >= MIN_POINTS:
-            return scene, eyes, observed
+        points = fused_points(observed) if observed else None
+        if points is not None and len(points) >= MIN_POINTS:
+            return scene, eyes, observed, points
         return None
 
     attempts, chosen = [], None
@@ -345,7 +346,7 @@ def make_case(
             raise RuntimeError(
                 f"case {index} of {species}: no arrangement shows {MIN_POINTS} points of the fruit"
             )
-    scene, eyes, observed = chosen
+    scene, eyes, observed, points_world = chosen
     visibility = _visibility(scene, samples, eyes)
     unoccluded = _unoccluded(scene, fruit_only, samples, eyes)
     return PartialFruitCase(
@@ -354,7 +355,7 @@ def make_case(
         seed=seed,
         T_world_object=T_world_object,
         mesh_world=fruit,
-        inp=CompletionInput(species=species, points_world=fused_points(observed), views=observed),
+        inp=CompletionInput(species=species, points_world=points_world, views=observed),
         visibility=visibility,
         shape_source=shape_source,
         unoccluded=unoccluded,
