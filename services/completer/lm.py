@@ -8,6 +8,9 @@ predicted decrease (Nielsen's rule; Madsen, Nielsen, Tingleff, "Methods for non-
 squares problems", 2004, Sec. 3.2). Convergence: small gradient, small step, or small relative
 decrease of the cost; an iteration cap; a caller's stop check between iterations. A problem may
 bound its parameters with `admissible(state)`: a step outside is rejected like a cost increase.
+A caller may also end a fit early with `stop_when(state, cost)`, checked after each accepted step
+with the cost the fit would report there: a refit that has reached a known minimum ends JOINED
+(refit_join.py).
 """
 
 from __future__ import annotations
@@ -28,10 +31,11 @@ class LmStatus(enum.Enum):
     CONVERGED_COST = "converged_cost"
     NO_DESCENT = "no_descent"  # damping ran away: no step lowers the cost (a minimum)
     MAX_ITERATIONS = "max_iterations"
+    JOINED = "joined"  # stop_when(state, cost) held: the fit reached a minimum the caller knows
 
     @property
     def converged(self) -> bool:
-        return self is not LmStatus.MAX_ITERATIONS
+        return self not in (LmStatus.MAX_ITERATIONS, LmStatus.JOINED)
 
 
 @dataclass
@@ -97,6 +101,13 @@ def _cost(linearisation: Any, valid: np.ndarray, robust: bool) -> tuple[float, d
     return sum(per_term.values()), per_term
 
 
+def _final_costs(lin: Any, iteration: int, settings: LmSettings) -> tuple[float, dict[str, float]]:
+    """The cost a fit ending at `lin` reports: over the rows that evaluation keeps, robust from
+    the settings' Huber iteration on."""
+    valid = np.concatenate([term.valid for term in lin.terms])
+    return _cost(lin, valid, iteration >= settings.huber_start_iteration)
+
+
 @dataclass(frozen=True)
 class Evaluate:
     """A request of `solve_steps`: the problem's evaluation at `state` (residuals only)."""
@@ -119,6 +130,7 @@ def solve(
     initial_state: Any,
     settings: LmSettings,
     stop_check: Callable[[], None] | None = None,
+    stop_when: Callable[[Any, float], bool] | None = None,
 ) -> LmResult:
     """Minimise the problem's robust weighted least-squares cost from `initial_state`."""
 
@@ -127,7 +139,7 @@ def solve(
             return problem.evaluate(request.state)
         return problem.linearise(request.evaluation)
 
-    return run_steps(solve_steps(problem, initial_state, settings, stop_check), answer)
+    return run_steps(solve_steps(problem, initial_state, settings, stop_check, stop_when), answer)
 
 
 def solve_steps(
@@ -135,6 +147,7 @@ def solve_steps(
     initial_state: Any,
     settings: LmSettings,
     stop_check: Callable[[], None] | None = None,
+    stop_when: Callable[[Any, float], bool] | None = None,
 ) -> SolveSteps:
     """`solve` as a generator: it yields each evaluation and linearisation it needs and receives
     the problem's answer, so that a caller can answer several solves' requests together
@@ -216,6 +229,11 @@ def solve_steps(
                 if problem.step_is_small(previous_state, state):
                     status = LmStatus.CONVERGED_STEP
                     break
+                if stop_when is not None and stop_when(
+                    state, _final_costs(lin, iteration, settings)[0]
+                ):
+                    status = LmStatus.JOINED
+                    break
                 if iteration < settings.max_iterations:
                     lin = yield Linearise(lin)
                 continue
@@ -227,9 +245,7 @@ def solve_steps(
         if solved and damping > settings.max_damping:
             status = LmStatus.NO_DESCENT
             break
-    robust = iteration >= settings.huber_start_iteration
-    valid = np.concatenate([term.valid for term in lin.terms])
-    cost, term_costs = _cost(lin, valid, robust)
+    cost, term_costs = _final_costs(lin, iteration, settings)
     if not history or history[-1] != cost:
         history.append(cost)
     return LmResult(

@@ -47,12 +47,15 @@ def solve_together(
     states: list[FitState],
     settings: lm.LmSettings,
     stop_check: Callable[[], None] | None = None,
+    stop_when: Callable[[FitState, float], bool] | None = None,
 ) -> list[lm.LmResult]:
-    """`lm.solve(problems[i], states[i], settings, stop_check)` for every i, in lock-step.
+    """`lm.solve(problems[i], states[i], settings, stop_check, stop_when)` for every i, in
+    lock-step.
 
     The problems must share one decoder and must not share blocks (`copies`)."""
     solves = [
-        lm.solve_steps(p, s, settings, stop_check) for p, s in zip(problems, states, strict=True)
+        lm.solve_steps(p, s, settings, stop_check, stop_when)
+        for p, s in zip(problems, states, strict=True)
     ]
     results: list[lm.LmResult | None] = [None] * len(solves)
     pending: dict[int, lm.Evaluate | lm.Linearise] = {}

@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from fruitmap.completer import lm, lockstep, plausibility
+from fruitmap.completer import lm, lockstep, plausibility, refit_join
 from fruitmap.completer.coverage import observed_fraction
 from fruitmap.completer.decoder_work import counting
 from fruitmap.completer.decoding import evaluate_sdf_values
@@ -207,23 +207,26 @@ class _Solver:
         self.problem.place_samples(state)
         return lm.solve(self.problem, state, self.settings, self.stop_check)
 
-    def fit_all(self, states: list[FitState]) -> list[lm.LmResult]:
-        """`fit` from each state; in lock-step, decoded together (lockstep.py)."""
-        return _fit_all(self.problem, states, self.settings, self.stop_check)
+    def fit_all(self, states: list[FitState], stop_when=None) -> list[lm.LmResult]:
+        """`fit` from each state; in lock-step, decoded together (lockstep.py); each fit ends
+        early once `stop_when(state, cost)` holds (lm.solve_steps)."""
+        return _fit_all(self.problem, states, self.settings, self.stop_check, stop_when)
 
 
-def _fit_all(problem, states: list[FitState], settings, stop_check) -> list[lm.LmResult]:
+def _fit_all(
+    problem, states: list[FitState], settings, stop_check, stop_when=None
+) -> list[lm.LmResult]:
     """One fit of `problem` from each state, each with its rays placed around its start."""
     if not LOCKSTEP_FITS or len(states) <= 1:
         results = []
         for state in states:
             problem.place_samples(state)
-            results.append(lm.solve(problem, state, settings, stop_check))
+            results.append(lm.solve(problem, state, settings, stop_check, stop_when))
         return results
     problems = lockstep.copies(problem, len(states))
     for copied, state in zip(problems, states, strict=True):
         copied.place_samples(state)
-    return lockstep.solve_together(problems, states, settings, stop_check)
+    return lockstep.solve_together(problems, states, settings, stop_check, stop_when)
 
 
 def _cropped(inp: CompletionInput, params: CompletionParams) -> CompletionInput:
@@ -558,8 +561,12 @@ def _restart(
     starts = _rotation_starts(
         guess, fruit.prior, params.restart_rotations, params.hypothesis_tilt_deg
     )
+    # Only measuring the spread (the first fit is kept): a refit that reaches the first fit's
+    # pose at about its cost has shown what it can and stops there (refit_join.py).
+    join = refit_join.JOIN_REFITS and not restart
+    stop_when = refit_join.joins(fit.state, fit.cost) if join else None
     try:
-        candidates = [fit, *solver.fit_all(starts)]
+        candidates = [fit, *solver.fit_all(starts, stop_when)]
     except ResourceExhaustedError as error:
         # Only measuring: a request whose answer is already fitted is not failed for it.
         if restart or not _out_of_budget(error):
