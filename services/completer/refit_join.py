@@ -4,8 +4,8 @@ A completion covered below `spread_below_coverage` is fitted again from the rest
 to measure the pose spread, and keeps its first fit (pipeline._restart, decision 027). A refit
 that has come within JOIN_AXIS_DEG, JOIN_CENTRE_M and JOIN_LOG_SCALE of the first fit's pose at
 a cost within size_spread.COST_TOLERANCE of the first fit's is in the first fit's basin and
-already explains the data about as well: finishing it would move it by less than the tolerances
-within that basin. So it stops after the accepted step that brought it there
+already explains the data about as well: its remaining steps would refine it inside that basin,
+which tells the spread nothing new. So it stops after the accepted step that brought it there
 (`lm.LmStatus.JOINED`), and the pose spread and the diameter range count it as it stands, one
 of the fits that explain the data equally well. The restarts of a mostly unseen fruit, whose
 lowest-cost fit becomes the answer, run every refit to its own stop.
