@@ -207,14 +207,20 @@ class _Solver:
         self.problem.place_samples(state)
         return lm.solve(self.problem, state, self.settings, self.stop_check)
 
-    def fit_all(self, states: list[FitState], stop_when=None) -> list[lm.LmResult]:
+    def fit_all(
+        self, states: list[FitState], stop_when: Callable[[FitState, float], bool] | None = None
+    ) -> list[lm.LmResult]:
         """`fit` from each state; in lock-step, decoded together (lockstep.py); each fit ends
         early once `stop_when(state, cost)` holds (lm.solve_steps)."""
         return _fit_all(self.problem, states, self.settings, self.stop_check, stop_when)
 
 
 def _fit_all(
-    problem, states: list[FitState], settings, stop_check, stop_when=None
+    problem,
+    states: list[FitState],
+    settings,
+    stop_check,
+    stop_when: Callable[[FitState, float], bool] | None = None,
 ) -> list[lm.LmResult]:
     """One fit of `problem` from each state, each with its rays placed around its start."""
     if not LOCKSTEP_FITS or len(states) <= 1:
